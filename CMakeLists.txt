@@ -46,6 +46,11 @@ endif()
 if(HAMILTON_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer)
   add_link_options(-fsanitize=address,undefined)
+  # Under ASan, Eigen stops trusting glibc's 16-byte malloc alignment (Memory.h tests
+  # __SANITIZE_ADDRESS__) and switches to its own aligned allocator, while the prebuilt libceres
+  # uses plain malloc: a dynamic Eigen object allocated on one side and freed on the other then
+  # corrupts the heap. glibc on LP64 does align to 16 bytes, so keep Eigen's normal choice.
+  add_compile_definitions(EIGEN_MALLOC_ALREADY_ALIGNED=1)
 endif()
 
 add_subdirectory(core)

@@ -70,15 +70,8 @@ void expect_gradient_check(const ceres::CostFunction& f, const std::vector<const
   ceres::NumericDiffOptions options;
   options.ridders_relative_initial_step_size = 1e-3;
   const ceres::GradientChecker checker(&f, &manifolds, options);
-#if defined(__SANITIZE_ADDRESS__)
-  // Under AddressSanitizer Eigen switches to its own aligned allocator (Memory.h), which is not
-  // compatible with the prebuilt libceres: ProbeResults' matrices, allocated inside libceres and
-  // freed here, would be freed the wrong way. Without results the check runs entirely in libceres.
-  EXPECT_TRUE(checker.Probe(blocks.data(), precision, nullptr));
-#else
   ceres::GradientChecker::ProbeResults results;
   EXPECT_TRUE(checker.Probe(blocks.data(), precision, &results)) << results.error_log;
-#endif
 }
 
 // Our own tangent-space check for a quaternion block: d r(q ⊞ δ)/dδ at 0 by central differences
