@@ -18,6 +18,8 @@ void add_demo(CLI::App& app, Registry& registry);
 void add_point(CLI::App& app, Registry& registry);  // `hamilton point`: gimbal angles for an ECI/ECR target
 /// `hamilton evaluate DIR FILE`: accuracy of an estimate against the dataset's truth.csv.
 void add_evaluate(CLI::App& app, Registry& registry);
+/// `hamilton estimate DIR... --method mekf|smoother|batch --out FILE`: run an estimator on datasets.
+void add_estimate(CLI::App& app, Registry& registry);
 /// `hamilton simulate SCENARIO --out DIR [--seed N]`: the sensor simulator (docs/simulator.md).
 void add_simulate(CLI::App& app, Registry& registry);
 

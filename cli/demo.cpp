@@ -1,47 +1,120 @@
 #include "commands.hpp"
+#include "pipeline.hpp"
+#include "progress.hpp"
+#include "report.hpp"
 
-#include <hamilton/core/quaternion.hpp>
-#include <hamilton/core/rotation.hpp>
+#include <hamilton/datasets/catalog.hpp>
+#include <hamilton/datasets/dataset.hpp>
+#include <hamilton/datasets/evaluate.hpp>
+#include <hamilton/datasets/simulate.hpp>
 
 #include <fmt/core.h>
+
+#include <chrono>
+#include <cstdint>
+#include <filesystem>
+#include <memory>
+#include <string>
+#include <vector>
 
 namespace hamilton::cli {
 
 namespace {
 
-int run_demo() {
-  // Until the estimators exist, the demo shows the core on the source deck's worked examples,
-  // so that a user can check the conventions by eye against the printed numbers.
-  fmt::print("hamilton demo — quaternion core on the source deck's worked examples\n\n");
+struct DemoOptions {
+  std::string out = "hamilton-demo";
+  std::string scenario = "default";
+  std::uint64_t seed = 1;
+  bool quiet = false;
+};
 
-  const Quaternion q_ECI_SC = Quaternion::from_xyzw(-0.29995, 0.48296, 0.81242, 0.12941).normalized();
-  const Eigen::Vector3d v_ECI(0.57735, 0.57735, 0.57735);
-  const Eigen::Vector3d v_SC = transform(q_ECI_SC, v_ECI);
-  fmt::print("vector transformation  V_SC = Q_SC* V_ECI Q_SC\n");
-  fmt::print("  Q_SC  = [{:.5f} {:.5f} {:.5f} {:.5f}]  (x y z w)\n", q_ECI_SC.x(), q_ECI_SC.y(), q_ECI_SC.z(),
-             q_ECI_SC.w());
-  fmt::print("  V_ECI = [{:.5f} {:.5f} {:.5f}]\n", v_ECI.x(), v_ECI.y(), v_ECI.z());
-  fmt::print("  V_SC  = [{:.6f} {:.6f} {:.6f}]   deck: [-0.85355 -0.16910 0.49280]\n\n", v_SC.x(), v_SC.y(),
-             v_SC.z());
+struct Row {
+  std::string method;
+  EvaluationSummary s;
+  double seconds = 0.0;
+  std::size_t rejected = 0;
+};
 
-  const Quaternion q_2000_SC = Quaternion::from_xyzw(0.038473, -0.472189, -0.711803, 0.51855).normalized();
-  const Eigen::Vector3d v_sb(0.7, -0.26, 0.64);
-  const Eigen::Vector3d v_2000 = rotate(q_2000_SC, v_sb);
-  fmt::print("vector rotation        V_2000 = Q_SC V_SB Q_SC*\n");
-  fmt::print("  V_SB   = [{:.4f} {:.4f} {:.4f}]\n", v_sb.x(), v_sb.y(), v_sb.z());
-  fmt::print("  V_2000 = [{:.6f} {:.6f} {:.6f}]   deck: [-0.8524 -0.1332 0.4720]\n\n", v_2000.x(), v_2000.y(),
-             v_2000.z());
+int run_demo(const DemoOptions& o) {
+  namespace fs = std::filesystem;
+  const fs::path out(o.out);
+  const fs::path data_dir = out / "data";
+  const fs::path plot_dir = out / "plots";
+  Progress progress(!o.quiet);
 
-  fmt::print("estimators: MEKF, RTS smoother and batch solver are not built yet; see the open issues.\n");
+  const auto t0 = std::chrono::steady_clock::now();
+  const Scenario scenario = builtin_scenario(o.scenario);
+  const Catalog catalog = Catalog::load(Catalog::default_path());
+  progress.update("simulating", -1.0);
+  const SimulatedDataset sim = simulate(scenario, catalog, o.seed);
+  write_simulation(data_dir, scenario, sim);
+  progress.done();
+  const double sim_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  std::size_t stars = 0;
+  for (const StarExposure& e : sim.exposures) stars += e.stars.size();
+  fmt::print("hamilton demo — scenario '{}': {}\n", scenario.name, builtin_scenario_description(scenario.name));
+  fmt::print("simulated with seed {} and the {} star catalog in {:.2f} s: {} gyro samples, {} exposures, {} stars "
+             "({} false)\n\n",
+             o.seed, catalog.size(), sim_seconds, sim.gyro.size(), sim.exposures.size(), stars,
+             sim.false_stars.size());
+
+  const Dataset data = load_dataset(data_dir);
+  fs::create_directories(plot_dir);
+  std::vector<Row> rows;
+  std::vector<fs::path> plots;
+  for (const app::Method method : {app::Method::mekf, app::Method::smoother, app::Method::batch}) {
+    app::EstimateOptions options;
+    options.method = method;
+    options.collect_residuals = true;
+    const std::string name = app::to_string(method);
+    const app::EstimateResult r =
+        app::run_estimator(data, options, [&](std::string_view stage, double f) { progress.update(stage, f); });
+    progress.done();
+    const fs::path estimate = out / (name + ".csv");
+    const fs::path residuals = out / (name + "-residuals.csv");
+    app::write_estimate(estimate, data.info, r, app::OutputFormat::csv);
+    app::write_residuals(residuals, data.info, r.residuals);
+    const EvaluationPlots p = write_evaluation_plots(plot_dir, name, data_dir / "truth.csv", estimate, residuals);
+    plots.insert(plots.end(), p.files.begin(), p.files.end());
+    rows.push_back(Row{name, p.summary, r.estimate_seconds, r.stars_rejected});
+  }
+
+  // One comparison table: errors in arcsec against the simulator's truth, bias in deg/h.
+  fmt::print("{:<9} {:>9} {:>9} {:>23} {:>8} {:>17} {:>19} {:>10} {:>9} {:>8}\n", "method", "RMS [\"]", "max [\"]",
+             "RMS x / y / z [\"]", "NEES", "NEES 95% interval", "inside ±3σ x/y/z %", "bias [°/h]", "rejected",
+             "time [s]");
+  for (const Row& r : rows) {
+    const EvaluationSummary& s = r.s;
+    fmt::print("{:<9} {:>9.3f} {:>9.3f} {:>7.3f} {:>7.3f} {:>7.3f} {:>8.2f}    [{:5.2f}, {:5.2f}]   {:>5.1f} {:>5.1f} {:>5.1f} "
+               "{:>10.4f} {:>9} {:>8.3f}\n",
+               r.method, s.rms_angle_arcsec, s.max_angle_arcsec, s.rms_axis_arcsec.x(), s.rms_axis_arcsec.y(),
+               s.rms_axis_arcsec.z(), s.mean_nees_att, s.nees_interval_low, s.nees_interval_high,
+               100 * s.inside_3sigma_fraction.x(), 100 * s.inside_3sigma_fraction.y(),
+               100 * s.inside_3sigma_fraction.z(), s.rms_bias_error_deg_per_h.value_or(0.0), r.rejected, r.seconds);
+  }
+  fmt::print("\nNEES: mean attitude NEES (3 dof, full covariance); its interval assumes independent samples, "
+             "which successive epochs are not.\n");
+  fmt::print("dataset:   {}\nestimates: {}/{{mekf,smoother,batch}}.csv (residual logs beside them)\nplots:     {}/ "
+             "({} SVG files: attitude error vs ±3σ, bias vs truth, star residuals, NEES)\n",
+             data_dir.string(), out.string(), plot_dir.string(), plots.size());
+  fmt::print("evaluate one yourself: hamilton evaluate {} {} --plot {}\n", data_dir.string(),
+             (out / "batch.csv").string(), plot_dir.string());
   return 0;
 }
 
 }  // namespace
 
 void add_demo(CLI::App& app, Registry& registry) {
-  CLI::App* sub = app.add_subcommand("demo", "Run the main job on the built-in default scenario");
-  sub->footer("Example:\n  hamilton demo");
-  registry[sub] = run_demo;
+  auto o = std::make_shared<DemoOptions>();
+  CLI::App* sub = app.add_subcommand(
+      "demo", "Simulate the built-in default scenario, run every estimator, compare them and plot the results");
+  sub->add_option("--out", o->out, "Directory for the dataset, the estimates and the plots")->capture_default_str();
+  sub->add_option("--scenario", o->scenario, "Built-in scenario (see `hamilton simulate --help`)")
+      ->capture_default_str();
+  sub->add_option("--seed", o->seed, "Random seed of the simulation")->capture_default_str();
+  sub->add_flag("--quiet", o->quiet, "No progress on stderr");
+  sub->footer("Example:\n  hamilton demo\n  hamilton demo --scenario false-stars --out demo-outliers");
+  registry[sub] = [o] { return run_demo(*o); };
 }
 
 }  // namespace hamilton::cli

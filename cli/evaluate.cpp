@@ -1,4 +1,5 @@
 #include "commands.hpp"
+#include "report.hpp"
 
 #include <hamilton/datasets/dataset.hpp>
 #include <hamilton/datasets/evaluate.hpp>
@@ -7,7 +8,9 @@
 #include <nlohmann/json.hpp>
 
 #include <filesystem>
+#include <optional>
 #include <string>
+#include <vector>
 
 namespace hamilton::cli {
 
@@ -17,6 +20,8 @@ struct EvaluateOptions {
   std::string dataset;
   std::string estimate;
   bool json = false;
+  std::string plot_dir;   // empty: no plots
+  std::string residuals;  // empty: no residual plot
 };
 
 nlohmann::json vec_json(const Eigen::Vector3d& v) { return nlohmann::json::array({v.x(), v.y(), v.z()}); }
@@ -29,7 +34,19 @@ int run_evaluate(const EvaluateOptions& o) {
                (dir / "dataset.json").string());
     return 1;
   }
-  const EvaluationSummary s = evaluate_estimate(dir / *info.truth_file, o.estimate);
+  // With plots, the evaluation behind them gives the numbers too (one pass over the files, not two).
+  EvaluationPlots plots;
+  if (!o.plot_dir.empty()) {
+    const std::filesystem::path plot_dir(o.plot_dir);
+    std::filesystem::create_directories(plot_dir);
+    const std::optional<std::filesystem::path> residuals =
+        o.residuals.empty() ? std::nullopt : std::optional<std::filesystem::path>(o.residuals);
+    plots = write_evaluation_plots(plot_dir, std::filesystem::path(o.estimate).stem().string(), dir / *info.truth_file,
+                                   o.estimate, residuals);
+  } else {
+    plots.summary = evaluate_estimate(dir / *info.truth_file, o.estimate);
+  }
+  const EvaluationSummary& s = plots.summary;
   if (o.json) {
     // Schema: docs/cli-json.md, "evaluate".
     nlohmann::json j;
@@ -53,6 +70,12 @@ int run_evaluate(const EvaluateOptions& o) {
     } else {
       j["rms_bias_error_deg_per_h"] = nullptr;
     }
+    if (!o.plot_dir.empty()) {
+      nlohmann::json files = nlohmann::json::array();
+      for (const std::filesystem::path& f : plots.files) files.push_back(f.string());
+      j["plots"] = files;
+      j["plots_skipped"] = plots.skipped;
+    }
     fmt::print("{}\n", j.dump(2));
     return 0;
   }
@@ -72,6 +95,8 @@ int run_evaluate(const EvaluateOptions& o) {
     fmt::print("bias error RMS         {:.5f} deg/h   max {:.5f} deg/h\n", *s.rms_bias_error_deg_per_h,
                *s.max_bias_error_deg_per_h);
   }
+  for (const std::filesystem::path& f : plots.files) fmt::print("plot                   {}\n", f.string());
+  for (const std::string& why : plots.skipped) fmt::print("plot skipped           {}\n", why);
   return 0;
 }
 
@@ -83,10 +108,16 @@ void add_evaluate(CLI::App& app, Registry& registry) {
   sub->add_option("DIR", o->dataset, "Dataset directory (hamilton-dataset/1) with a truth file")->required();
   sub->add_option("FILE", o->estimate, "Estimate CSV written by `hamilton estimate`")->required();
   sub->add_flag("--json", o->json, "Print the report as JSON (schema: docs/cli-json.md)");
+  CLI::Option* plot = sub->add_option("--plot", o->plot_dir,
+                                      "Write SVG plots (attitude error, bias, residuals, NEES) into this directory, "
+                                      "created if missing; named after FILE's stem");
+  sub->add_option("--residuals", o->residuals, "Residual CSV from `hamilton estimate --residuals`, for the residual plot")
+      ->needs(plot);
   sub->footer(
       "Errors: δθ = boxminus(q_true, q_est) in the body frame; NEES uses the full attitude\n"
       "covariance when the estimate has cov_att_* columns.\n\n"
-      "Example:\n  hamilton evaluate out/leo est.csv --json");
+      "Example:\n  hamilton evaluate out/leo est.csv --json\n"
+      "  hamilton evaluate out/leo est.csv --plot plots --residuals res.csv");
   registry[sub] = [o] { return run_evaluate(*o); };
 }
 

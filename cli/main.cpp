@@ -14,6 +14,7 @@ int main(int argc, char** argv) {
   hamilton::cli::Registry registry;
   hamilton::cli::add_demo(app, registry);
   hamilton::cli::add_point(app, registry);
+  hamilton::cli::add_estimate(app, registry);
   hamilton::cli::add_evaluate(app, registry);
   hamilton::cli::add_simulate(app, registry);
 

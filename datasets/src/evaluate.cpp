@@ -53,6 +53,10 @@ EvaluationSummary evaluate_estimate(const std::filesystem::path& truth_csv, cons
   EvaluationSummary s;
   s.full_covariance = full;
   AttitudeSample before, after;
+  // before's bias as a plain flag and vector: g++ 12 -O3 reports a false maybe-uninitialized for
+  // arithmetic on a copied optional<Eigen::Vector3d>.
+  bool before_has_bias = false;
+  Eigen::Vector3d before_bias = Eigen::Vector3d::Zero();
   bool have_before = false, have_after = truth.next(after);
   double sum_angle2 = 0, sum_nees = 0;
   Eigen::Vector3d sum_axis2 = Eigen::Vector3d::Zero(), sum_sigma2 = Eigen::Vector3d::Zero();
@@ -65,6 +69,8 @@ EvaluationSummary evaluate_estimate(const std::filesystem::path& truth_csv, cons
     // Advance the truth so that before.t ≤ row.t ≤ after.t.
     while (have_after && after.t < row.t) {
       before = after;
+      before_has_bias = after.bias.has_value();
+      if (before_has_bias) before_bias = *after.bias;
       have_before = true;
       have_after = truth.next(after);
     }
@@ -82,9 +88,9 @@ EvaluationSummary evaluate_estimate(const std::filesystem::path& truth_csv, cons
     } else if (have_before && have_after) {
       const double f = (row.t - before.t) / (after.t - before.t);
       ref_q = slerp(before.q_I_B, after.q_I_B, f);
-      if (before.bias && after.bias) {
+      if (before_has_bias && after.bias) {
         ref_has_bias = true;
-        ref_bias = (1 - f) * *before.bias + f * *after.bias;
+        ref_bias = (1 - f) * before_bias + f * *after.bias;
       }
     } else {
       ++s.skipped_outside_truth;

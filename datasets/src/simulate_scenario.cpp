@@ -270,6 +270,31 @@ Scenario make_tumble() {
   return s;
 }
 
+Scenario make_false_stars() {
+  // The default geometry with 5% false stars per tracker: the outlier tests of the estimators
+  // (gating, robust loss, σ-editing) and their recall / false-alarm figures run on it.
+  Scenario s = make_default();
+  s.name = "false-stars";
+  for (TrackerSimulation& t : s.trackers) t.false_star_fraction = 0.05;
+  return s;
+}
+
+Scenario make_full_day() {
+  // The scale case of the batch solver and the filter benchmarks: 24 h of nadir pointing in the
+  // dawn–dusk orbit (no Sun outages), 864,000 gyro samples at 10 Hz, 86,400 exposures of one
+  // tracker at 1 Hz with at most 5 stars each.
+  Scenario s;
+  s.name = "full-day";
+  s.duration = 86400.0;
+  s.orbit = sso_500km(90.0);
+  s.attitude.kind = MotionKind::kNadir;
+  s.gyro = standard_gyro(10.0);
+  TrackerSimulation st1 = standard_tracker("st1", zenith_tilted_toward_y(30.0 * kDeg), 1.0);
+  st1.max_stars = 5;
+  s.trackers.push_back(st1);
+  return s;
+}
+
 constexpr Builtin kBuiltins[] = {
     {"default", "10 min LEO nadir pointing (dawn-dusk 500 km SSO), gyro 10 Hz, 2 trackers at 1 Hz; used by `hamilton demo`",
      make_default},
@@ -278,6 +303,9 @@ constexpr Builtin kBuiltins[] = {
     {"nadir-leo", "one orbit (95 min) nadir pointing at 500 km, 2 trackers, Sun outages, 2% false stars", make_nadir_leo},
     {"slew", "10 min: three rest-to-rest eigenaxis slews (30, 90, 45 deg), gyro 20 Hz, 1 tracker at 2 Hz", make_slew},
     {"tumble", "10 min torque-free tumble (asymmetric body, 1.8 deg/s), gyro 20 Hz, 2 trackers at 2 Hz", make_tumble},
+    {"false-stars", "the default scenario with 5% false stars in both trackers", make_false_stars},
+    {"full-day", "24 h nadir pointing, gyro 10 Hz, 1 tracker at 1 Hz with at most 5 stars (the scale case)",
+     make_full_day},
 };
 
 const Builtin& find_builtin(std::string_view name) {

@@ -103,6 +103,8 @@ struct QuestResult {
   Quaternion q_I_B = Quaternion::identity();
   Eigen::Matrix3d P = Eigen::Matrix3d::Zero();
   bool determines_well = false;
+  /// outlier[i]: star i was left out as inconsistent with the others (a misidentified star).
+  std::vector<bool> outlier;
 };
 
 }  // namespace
@@ -401,9 +403,43 @@ void Mekf::flush_step() {
 
 void Mekf::covariance_step(const Eigen::Vector3d& omega_hat_B, double dt) {
   const ErrorTransition tr = gyro_error_transition(omega_hat_B, dt, params_.gyro.arw, params_.gyro.rrw);
-  state_.P = tr.Phi * state_.P * tr.Phi.transpose() + tr.Q;
-  symmetrize(state_.P);
-  state_.Phi_since_epoch = tr.Phi * state_.Phi_since_epoch;
+  // This runs once per gyro sample, so it uses the structure Φ = [[A, B], [0, I]] of every
+  // transition gyro_error_transition() returns: the same Φ P Φᵀ + Q_d and Φ·Φ_since_epoch in
+  // exact arithmetic with half the multiplications of the dense 6×6 products. P is symmetric
+  // here (every update and step symmetrizes it; set_state() accepts only symmetric P to 1e-9),
+  // so with M = [A B] the attitude rows of Φ P are (P Mᵀ)ᵀ; that 6×3 product runs down columns of
+  // six rows, which Eigen vectorizes (3×3 blocks do not fill its packets evenly).
+  Eigen::Matrix<double, 6, 3> Mt;
+  Mt.topRows<3>() = tr.Phi.topLeftCorner<3, 3>().transpose();
+  Mt.bottomRows<3>() = tr.Phi.topRightCorner<3, 3>().transpose();
+  Matrix6d& P = state_.P;
+  const Eigen::Matrix<double, 6, 3> Z = P * Mt;  // (M P)ᵀ = [Xᵀ; Yᵀ]
+  const Eigen::Matrix3d N11 = Mt.transpose() * Z + tr.Q.topLeftCorner<3, 3>();
+  const Eigen::Matrix3d N21 = Z.bottomRows<3>() + tr.Q.bottomLeftCorner<3, 3>();
+  const Eigen::Matrix3d N22 = P.bottomRightCorner<3, 3>() + tr.Q.bottomRightCorner<3, 3>();
+  P.topLeftCorner<3, 3>() = 0.5 * (N11 + N11.transpose());
+  P.bottomLeftCorner<3, 3>() = N21;
+  P.topRightCorner<3, 3>() = N21.transpose();
+  P.bottomRightCorner<3, 3>() = 0.5 * (N22 + N22.transpose());
+  // Only the attitude rows of Φ·Φ_since_epoch differ from Φ_since_epoch. A product of such
+  // transitions keeps the bottom rows [0 I], and then those rows are [A F₁₁, A F₁₂ + B] exactly;
+  // the general form remains for a Φ_since_epoch given to set_state().
+  Matrix6d& F = state_.Phi_since_epoch;
+  const auto& A = tr.Phi.topLeftCorner<3, 3>();
+  const auto& B = tr.Phi.topRightCorner<3, 3>();
+  bool bottom_is_0_I = true;
+  for (int r = 3; r < 6; ++r) {
+    for (int c = 0; c < 6; ++c) bottom_is_0_I = bottom_is_0_I && F(r, c) == (r == c ? 1.0 : 0.0);
+  }
+  if (bottom_is_0_I) {
+    const Eigen::Matrix3d F11 = A * F.topLeftCorner<3, 3>();
+    const Eigen::Matrix3d F12 = A * F.topRightCorner<3, 3>() + B;
+    F.topLeftCorner<3, 3>() = F11;
+    F.topRightCorner<3, 3>() = F12;
+  } else {
+    const Eigen::Matrix<double, 3, 6> top = A * F.topRows<3>() + B * F.bottomRows<3>();
+    F.topRows<3>() = top;
+  }
 }
 
 void Mekf::emit_gyro_epoch() {
@@ -427,45 +463,69 @@ void Mekf::emit_gyro_epoch() {
 namespace {
 
 // QUEST on the stars of one measurement time, with the tests of "determines the attitude well".
+// A misidentified star among them would bias an initialization by up to the field of view, so an
+// inconsistent set (χ² of the residuals at the QUEST attitude above its χ²(2n − 3) quantile) is
+// cleaned first: the star with the largest normalized residual is left out and QUEST re-solved,
+// while at least three stars remain (with two, neither can be singled out).
 std::optional<QuestResult> quest_from_stars(const std::vector<UsableStar>& stars, const MekfParameters& params,
                                             const MekfCoefficients& coeffs,
                                             const std::vector<StarTracker>& trackers) {
   if (stars.size() < 2) return std::nullopt;
   const double sin_min = std::sin(params.min_star_separation);
-  bool separated = false;
-  for (std::size_t i = 0; i < stars.size() && !separated; ++i) {
-    for (std::size_t j = i + 1; j < stars.size(); ++j) {
-      if (stars[i].b_B.cross(stars[j].b_B).norm() >= sin_min) {
-        separated = true;
-        break;
-      }
-    }
-  }
-  if (!separated) return std::nullopt;
+  std::vector<bool> outlier(stars.size(), false);
   std::vector<VectorPair> pairs;
   pairs.reserve(stars.size());
-  for (const UsableStar& s : stars) pairs.push_back(VectorPair{s.b_B, s.obs.r_I, s.obs.sigma});
-  QuestResult out;
-  try {
-    const WahbaSolution sol = quest(std::span<const VectorPair>(pairs));
-    out.q_I_B = sol.q_I_B.normalized();
-    out.P = 0.5 * (sol.P_dtheta + sol.P_dtheta.transpose());
-  } catch (const std::invalid_argument&) {
-    return std::nullopt;  // degenerate geometry: QUEST cannot determine the attitude
+  for (;;) {
+    std::vector<std::size_t> active;
+    for (std::size_t i = 0; i < stars.size(); ++i) {
+      if (!outlier[i]) active.push_back(i);
+    }
+    bool separated = false;
+    for (std::size_t a = 0; a < active.size() && !separated; ++a) {
+      for (std::size_t c = a + 1; c < active.size(); ++c) {
+        if (stars[active[a]].b_B.cross(stars[active[c]].b_B).norm() >= sin_min) {
+          separated = true;
+          break;
+        }
+      }
+    }
+    if (!separated) return std::nullopt;
+    pairs.clear();
+    for (std::size_t i : active) pairs.push_back(VectorPair{stars[i].b_B, stars[i].obs.r_I, stars[i].obs.sigma});
+    QuestResult out;
+    try {
+      const WahbaSolution sol = quest(std::span<const VectorPair>(pairs));
+      out.q_I_B = sol.q_I_B.normalized();
+      out.P = 0.5 * (sol.P_dtheta + sol.P_dtheta.transpose());
+    } catch (const std::invalid_argument&) {
+      return std::nullopt;  // degenerate geometry: QUEST cannot determine the attitude
+    }
+    if (!out.P.allFinite() || Eigen::LLT<Eigen::Matrix3d>(out.P).info() != Eigen::Success) return std::nullopt;
+    // Self-consistency: at the QUEST attitude the residuals of correct stars are χ²(2n − 3).
+    double chi2 = 0.0, worst = -1.0;
+    std::size_t worst_index = 0;
+    for (std::size_t i : active) {
+      const UsableStar& s = stars[i];
+      const StarResidual r = star_residual(out.q_I_B, trackers[s.tracker].q_B_S, s.obs);
+      const double e = r.y.squaredNorm() / (s.obs.sigma * s.obs.sigma);
+      chi2 += e;
+      if (e > worst) {
+        worst = e;
+        worst_index = i;
+      }
+    }
+    const std::size_t n = active.size();
+    const double limit = n < coeffs.consistency.size()
+                             ? coeffs.consistency[n]
+                             : chi_square_quantile(params.consistency_probability, static_cast<int>(2 * n - 3));
+    if (!(chi2 <= limit) && n >= 3) {
+      outlier[worst_index] = true;
+      continue;
+    }
+    out.determines_well = chi2 <= limit && 3.0 * std::sqrt(max_eigenvalue(out.P)) <= params.quest_sigma3_max;
+    out.outlier = std::move(outlier);
+    return out;
   }
-  if (!out.P.allFinite() || Eigen::LLT<Eigen::Matrix3d>(out.P).info() != Eigen::Success) return std::nullopt;
-  // Self-consistency: at the QUEST attitude the residuals of correct stars are χ²(2n − 3).
-  double chi2 = 0.0;
-  for (const UsableStar& s : stars) {
-    const StarResidual r = star_residual(out.q_I_B, trackers[s.tracker].q_B_S, s.obs);
-    chi2 += r.y.squaredNorm() / (s.obs.sigma * s.obs.sigma);
-  }
-  const std::size_t n = stars.size();
-  const double limit = n < coeffs.consistency.size()
-                           ? coeffs.consistency[n]
-                           : chi_square_quantile(params.consistency_probability, static_cast<int>(2 * n - 3));
-  out.determines_well = chi2 <= limit && 3.0 * std::sqrt(max_eigenvalue(out.P)) <= params.quest_sigma3_max;
-  return out;
 }
 
 }  // namespace
@@ -552,8 +612,13 @@ void Mekf::process_group(const std::vector<Pending>& group) {
     }
     return quest_sol;
   };
+  // Verdicts of the stars of a QUEST (re-)initialization: the ones QUEST left out as inconsistent
+  // are rejected like a gated star.
   auto mark_stars = [&](Verdict v) {
-    for (const UsableStar& s : stars) records[s.record].verdict = v;
+    for (std::size_t i = 0; i < stars.size(); ++i) {
+      const bool out = quest_sol && i < quest_sol->outlier.size() && quest_sol->outlier[i];
+      records[stars[i].record].verdict = out ? Verdict::rejected_star_gate : v;
+    }
   };
   auto star_record_residuals = [&](const Quaternion& q) {
     for (const UsableStar& s : stars) {
@@ -607,7 +672,11 @@ void Mekf::process_group(const std::vector<Pending>& group) {
     epoch.Phi = state_.Phi_since_epoch;
     epoch.linked = state_.has_epoch;
 
-    const double sigma3 = 3.0 * std::sqrt(max_eigenvalue(state_.P.topLeftCorner<3, 3>()));
+    // λ_max ≤ trace for a positive semi-definite block: when even the trace is below the limit
+    // the eigen-decomposition (a quarter of an exposure's cost) cannot change the decision.
+    const Eigen::Matrix3d P_att = state_.P.topLeftCorner<3, 3>();
+    const bool may_exceed = 9.0 * P_att.trace() > params_.reinit_sigma3 * params_.reinit_sigma3;
+    const double sigma3 = may_exceed ? 3.0 * std::sqrt(max_eigenvalue(P_att)) : 0.0;
     const std::optional<QuestResult>* qs_rule1 = nullptr;
     if (sigma3 > params_.reinit_sigma3) {
       const std::optional<QuestResult>& qs = get_quest();

@@ -120,3 +120,32 @@ for f in gyro.csv stars.csv truth.csv false_stars.csv outages.csv dataset.json; 
 done
 test \"$(wc -l < \"$d/a/gyro.csv\")\" -eq \"$(wc -l < \"$d/c/gyro.csv\")\""
                  sh $<TARGET_FILE:hamilton_cli> ${HAMILTON_SIM_DIR}/rt)
+
+# --- hamilton estimate (GoogleTest driving the program; see the file comment) -------------------
+find_package(nlohmann_json 3.10 REQUIRED)
+hamilton_add_test(test_cli_estimate test_cli_estimate.cpp LIBS hamilton::hamilton nlohmann_json::nlohmann_json)
+target_compile_definitions(test_cli_estimate PRIVATE HAMILTON_CLI="$<TARGET_FILE:hamilton_cli>")
+add_dependencies(test_cli_estimate hamilton_cli)
+
+# --- SVG plots and the evaluation report (the program's hamilton_app library) -------------------
+hamilton_add_test(test_cli_plots test_plots.cpp LIBS hamilton_app)
+# `hamilton evaluate --plot`: the four plots of one run, listed in the JSON and written as
+# well-formed SVG (checked by xmllint when the machine has it); --residuals without --plot is usage.
+add_test(NAME cli.evaluate.plots
+         COMMAND sh -c "set -e
+h=$1; d=$2
+rm -rf \"$d\"
+\"$h\" simulate default --seed 5 --out \"$d/ds\" >/dev/null
+\"$h\" estimate \"$d/ds\" --method mekf --out \"$d/run.csv\" --residuals \"$d/res.csv\" --quiet
+\"$h\" evaluate \"$d/ds\" \"$d/run.csv\" --plot \"$d/plots\" --residuals \"$d/res.csv\" --json > \"$d/eval.json\"
+grep -q '\"plots_skipped\": \\[\\]' \"$d/eval.json\"
+for f in attitude-error bias residuals nees; do
+  grep -q \"plots/run-$f.svg\" \"$d/eval.json\"
+  test -s \"$d/plots/run-$f.svg\"
+  if command -v xmllint >/dev/null 2>&1; then xmllint --noout \"$d/plots/run-$f.svg\"; fi
+done
+\"$h\" evaluate \"$d/ds\" \"$d/run.csv\" --plot \"$d/plots2\" | grep -q '^plot skipped .*run-residuals.svg'
+set +e
+\"$h\" evaluate \"$d/ds\" \"$d/run.csv\" --residuals \"$d/res.csv\" >/dev/null 2>&1
+test $? -eq 2"
+                 sh $<TARGET_FILE:hamilton_cli> ${CMAKE_CURRENT_BINARY_DIR}/evaluate_plots)

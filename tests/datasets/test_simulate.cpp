@@ -169,7 +169,7 @@ double max_integration_error(const SimulatedDataset& d, const Quaternion& q_B_G)
 TEST(SimulateScenario, BuiltinsAreValidAndRoundTripThroughJson) {
   const std::vector<std::string> names = builtin_scenario_names();
   ASSERT_EQ(names.front(), "default");
-  for (const char* expected : {"inertial-hold", "spin", "nadir-leo", "slew", "tumble"}) {
+  for (const char* expected : {"inertial-hold", "spin", "nadir-leo", "slew", "tumble", "false-stars", "full-day"}) {
     EXPECT_NE(std::find(names.begin(), names.end(), expected), names.end()) << expected;
   }
   for (const std::string& name : names) {

@@ -305,6 +305,37 @@ TEST(MekfGating, FalseStarIsRejectedLoggedAndChangesNothing) {
   EXPECT_EQ(sa.P, sb.P);
 }
 
+// A misidentified star in the very first exposure: QUEST on all its stars would start the filter
+// up to the star's error away (≈ 7′ here). The initialization leaves out the inconsistent star,
+// logs it, and starts exactly where QUEST on the clean stars starts.
+TEST(MekfGating, FalseStarInTheInitializingExposureIsLeftOutAndLogged) {
+  SimConfig cfg;
+  cfg.duration = 20;
+  const SimData d = simulate(cfg, 21);
+  SimData bad = d;
+  StarExposure& e = bad.exposures[0];
+  StarObservation fake = e.stars[1];
+  fake.r_I = rotate(Exp(Eigen::Vector3d(0, 0.002, 0.0)), fake.r_I);
+  fake.star_id = "FALSE";
+  e.stars.insert(e.stars.begin() + 3, fake);
+  const MekfParameters p = params_for(cfg, 1e-4);
+  Mekf a(p), b(p);
+  feed(a, d.gyro, {d.exposures.front()});
+  feed(b, bad.gyro, {bad.exposures.front()});
+  ASSERT_EQ(b.rejections().size(), 1u);
+  const MeasurementRecord& r = b.rejections()[0];
+  EXPECT_EQ(r.t, e.t);
+  EXPECT_EQ(r.index, 3u);
+  EXPECT_EQ(r.star_id, "FALSE");
+  EXPECT_EQ(r.verdict, Verdict::rejected_star_gate);
+  EXPECT_TRUE(a.rejections().empty());
+  // Same stars used, so the same attitude (QUEST is deterministic) up to rounding.
+  EXPECT_LT(error_angle(a.state().q_I_B, b.state().q_I_B), 1e-12);
+  // And the attitude is right: within 5σ of the truth at the exposure time.
+  const double sigma = std::sqrt(a.state().P.topLeftCorner<3, 3>().eigenvalues().real().maxCoeff());
+  EXPECT_LT(error_angle(b.state().q_I_B, d.truth(b.state().t)), 5 * sigma);
+}
+
 // Each star of the exposure is displaced by 2.8σ in a random direction: with a per-star gate at
 // 0.999999 (χ²(2) = 27.6) every star passes it, the exposure's summed NIS fails χ²(2n) at 0.9999.
 TEST(MekfGating, ExposureGateRejectsAnExposureWhoseStarsEachPass) {

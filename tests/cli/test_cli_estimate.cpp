@@ -1,0 +1,277 @@
+// `hamilton estimate` end to end: the program simulates a dataset, estimates it, and the output is
+// judged against the simulator's truth with the evaluation library (an independent computation:
+// it reads truth.csv and the written estimate file, nothing of the estimator's internals).
+#include <hamilton/core/quaternion.hpp>
+#include <hamilton/datasets/aem.hpp>
+#include <hamilton/datasets/dataset.hpp>
+#include <hamilton/datasets/evaluate.hpp>
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include "testing/temp_dir.hpp"
+
+#include <array>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <set>
+#include <sstream>
+#include <string>
+#include <sys/wait.h>
+
+namespace hamilton {
+namespace {
+
+namespace fs = std::filesystem;
+using testing::TempDir;
+
+struct CliRun {
+  int code = -1;
+  std::string output;  // stdout and stderr together
+  std::string out;     // stdout only (when asked for)
+};
+
+// Runs the hamilton program with a shell command line tail; captures stdout+stderr.
+CliRun hamilton(const std::string& args, bool stdout_only = false) {
+  // Built with append: g++ 12 -O3 reports a false -Wrestrict for a chain of operator+ here.
+  std::string cmd = "'";
+  cmd.append(HAMILTON_CLI).append("' ").append(args).append(stdout_only ? " 2>/dev/null" : " 2>&1");
+  CliRun r;
+  FILE* pipe = ::popen(cmd.c_str(), "r");
+  if (pipe == nullptr) return r;
+  std::array<char, 4096> buf{};
+  std::size_t n = 0;
+  while ((n = std::fread(buf.data(), 1, buf.size(), pipe)) > 0) r.output.append(buf.data(), n);
+  const int status = ::pclose(pipe);
+  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  if (stdout_only) r.out = r.output;
+  return r;
+}
+
+// Single-quoted for the shell (test paths contain no quotes).
+std::string q(const fs::path& p) {
+  std::string s = p.string();
+  s.insert(s.begin(), '\'');
+  s.push_back('\'');
+  return s;
+}
+
+// One simulated dataset shared by the tests of this file (simulating is the slow part).
+class EstimateCli : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    root_ = fs::temp_directory_path() / ("hamilton_cli_estimate_" + std::to_string(::getpid()));
+    fs::remove_all(root_);
+    fs::create_directories(root_);
+    data_ = root_ / "default";
+    const CliRun r = hamilton("simulate default --seed 11 --out " + q(data_));
+    ASSERT_EQ(r.code, 0) << r.output;
+  }
+  static void TearDownTestSuite() {
+    std::error_code ec;
+    fs::remove_all(root_, ec);
+  }
+  static fs::path root_;
+  static fs::path data_;
+};
+fs::path EstimateCli::root_;
+fs::path EstimateCli::data_;
+
+std::set<double> exposure_times(const Dataset& d) {
+  std::set<double> t;
+  for (const StarExposure& e : d.exposures) t.insert(e.t);
+  return t;
+}
+
+TEST_F(EstimateCli, MekfAndSmootherAreConsistentWithTruthAndTheSmootherIsMoreAccurate) {
+  TempDir tmp("est");
+  const CliRun mekf = hamilton("estimate " + q(data_) + " --method mekf --out " + q(tmp.path / "mekf.csv"));
+  ASSERT_EQ(mekf.code, 0) << mekf.output;
+  const CliRun rts = hamilton("estimate " + q(data_) + " --method smoother --out " + q(tmp.path / "rts.csv"));
+  ASSERT_EQ(rts.code, 0) << rts.output;
+
+  // One row per distinct exposure time (the filter initializes on the first exposure).
+  const Dataset data = load_dataset(data_);
+  const std::set<double> times = exposure_times(data);
+  for (const char* name : {"mekf.csv", "rts.csv"}) {
+    EstimateReader reader(tmp.path / name);
+    EXPECT_EQ(reader.extra_columns(), kAttitudeCovarianceColumns);
+    EstimateRow row;
+    std::size_t n = 0;
+    while (reader.next(row)) {
+      EXPECT_TRUE(times.count(row.t)) << name << " t=" << row.t;
+      ++n;
+    }
+    EXPECT_EQ(n, times.size()) << name;
+  }
+
+  const EvaluationSummary f = evaluate_estimate(data_ / "truth.csv", tmp.path / "mekf.csv");
+  const EvaluationSummary s = evaluate_estimate(data_ / "truth.csv", tmp.path / "rts.csv");
+  EXPECT_TRUE(f.full_covariance);
+  for (int i = 0; i < 3; ++i) {
+    // ~1200 correlated samples: loose consistency bounds (the Monte Carlo tests are the strict ones).
+    EXPECT_GT(f.inside_3sigma_fraction[i], 0.95) << i;
+    EXPECT_GT(s.inside_3sigma_fraction[i], 0.95) << i;
+    EXPECT_LT(f.rms_axis_arcsec[i], 2.0 * f.mean_sigma_axis_arcsec[i]) << i;
+    EXPECT_LT(s.rms_axis_arcsec[i], 2.0 * s.mean_sigma_axis_arcsec[i]) << i;
+  }
+  EXPECT_LT(s.rms_angle_arcsec, f.rms_angle_arcsec);
+  ASSERT_TRUE(f.rms_bias_error_deg_per_h && s.rms_bias_error_deg_per_h);
+  EXPECT_LT(*s.rms_bias_error_deg_per_h, *f.rms_bias_error_deg_per_h);
+}
+
+TEST_F(EstimateCli, AtGyroGivesOneRowPerGyroSampleAfterInitialization) {
+  TempDir tmp("gyro");
+  const Dataset data = load_dataset(data_);
+  const double t_init = *exposure_times(data).begin();
+  std::set<double> gyro_times;
+  for (const GyroSample& g : data.gyro) {
+    if (g.t >= t_init) gyro_times.insert(g.t);
+  }
+  for (const char* method : {"mekf", "smoother"}) {
+    const fs::path out = tmp.path / (std::string(method) + ".csv");
+    const CliRun r = hamilton(std::string("estimate ") + q(data_) + " --at gyro --method " + method + " --out " + q(out));
+    ASSERT_EQ(r.code, 0) << r.output;
+    EstimateReader reader(out);
+    EstimateRow row;
+    std::size_t n = 0;
+    while (reader.next(row)) {
+      EXPECT_TRUE(gyro_times.count(row.t)) << method << " t=" << row.t;
+      ++n;
+    }
+    // Rows start at the first gyro time at or after initialization.
+    EXPECT_GE(n + 1, gyro_times.size()) << method;
+    EXPECT_LE(n, gyro_times.size()) << method;
+    const EvaluationSummary e = evaluate_estimate(data_ / "truth.csv", out);
+    for (int i = 0; i < 3; ++i) EXPECT_GT(e.inside_3sigma_fraction[i], 0.95) << method << " axis " << i;
+  }
+}
+
+TEST_F(EstimateCli, AemOutputCarriesTheSameAttitudes) {
+  TempDir tmp("aem");
+  ASSERT_EQ(hamilton("estimate " + q(data_) + " --quiet --out " + q(tmp.path / "e.csv")).code, 0);
+  const CliRun r = hamilton("estimate " + q(data_) + " --quiet --format aem --out " + q(tmp.path / "e.aem"));
+  ASSERT_EQ(r.code, 0) << r.output;
+  const DatasetInfo info = read_dataset_info(data_);
+  const AemMessage msg = read_aem(tmp.path / "e.aem", info.epoch);
+  ASSERT_EQ(msg.segments.size(), 1u);
+  const std::vector<AttitudeSample> aem = to_q_inertial_body(msg.segments[0], info.reference_frame);
+  EstimateReader reader(tmp.path / "e.csv");
+  EstimateRow row;
+  std::size_t k = 0;
+  while (reader.next(row)) {
+    ASSERT_LT(k, aem.size());
+    EXPECT_NEAR(aem[k].t, row.t, 1e-6);
+    EXPECT_LT(error_angle(aem[k].q_I_B, row.q_I_B), 1e-12);
+    ++k;
+  }
+  EXPECT_EQ(k, aem.size());
+}
+
+TEST_F(EstimateCli, ResidualLogListsEveryStarWithItsVerdict) {
+  TempDir tmp("res");
+  const CliRun r = hamilton("estimate " + q(data_) + " --quiet --out " + q(tmp.path / "e.csv") + " --residuals " +
+                         q(tmp.path / "res.csv"));
+  ASSERT_EQ(r.code, 0) << r.output;
+  const Dataset data = load_dataset(data_);
+  std::size_t stars = 0;
+  for (const StarExposure& e : data.exposures) stars += e.stars.size();
+  std::ifstream in(tmp.path / "res.csv");
+  std::string line;
+  ASSERT_TRUE(std::getline(in, line));
+  EXPECT_EQ(line, "t,tracker,index,star_id,res_x,res_y,sigma,nis,rejected,verdict");
+  std::size_t rows = 0, rejected = 0;
+  while (std::getline(in, line)) {
+    ++rows;
+    if (line.find(",1,") != std::string::npos && line.find("accepted") == std::string::npos) ++rejected;
+  }
+  EXPECT_EQ(rows, stars);
+  // The default scenario has no false stars: the gate (0.9999 per star) rejects almost nothing.
+  EXPECT_LT(rejected, stars / 100 + 2);
+}
+
+TEST_F(EstimateCli, SeveralDatasetsAndAManifestWithOneFailureReportEachAndExitOne) {
+  TempDir tmp("multi");
+  // A second copy with a corrupted gyro record: its failure must not stop the others.
+  const fs::path bad = tmp.path / "bad";
+  fs::copy(data_, bad, fs::copy_options::recursive);
+  {
+    std::ofstream g(bad / "gyro.csv", std::ios::app);
+    g << "1e9,not-a-number,0,0\n";
+  }
+  const fs::path manifest = tmp.path / "list.txt";
+  {
+    std::ofstream m(manifest);
+    m << "# datasets\n" << data_.string() << "\n\nbad\n";  // relative to the manifest's directory
+  }
+  const fs::path outdir = tmp.path / "out";
+  const CliRun r = hamilton("estimate --manifest " + q(manifest) + " --out-dir " + q(outdir) + " --json", true);
+  EXPECT_EQ(r.code, 1) << r.output;
+  const nlohmann::json j = nlohmann::json::parse(r.out);
+  EXPECT_EQ(j["schema"], "hamilton-estimate/1");
+  EXPECT_EQ(j["failed"], 1);
+  ASSERT_EQ(j["datasets"].size(), 2u);
+  EXPECT_TRUE(j["datasets"][0]["ok"].get<bool>());
+  EXPECT_FALSE(j["datasets"][1]["ok"].get<bool>());
+  EXPECT_NE(j["datasets"][1]["error"].get<std::string>().find("gyro.csv:"), std::string::npos)
+      << j["datasets"][1]["error"];
+  EXPECT_TRUE(fs::exists(outdir / "default.csv"));
+  EXPECT_FALSE(fs::exists(outdir / "bad.csv"));
+  // Nothing half-written: only the successful output is in the directory.
+  std::size_t files = 0;
+  for ([[maybe_unused]] const auto& e : fs::directory_iterator(outdir)) ++files;
+  EXPECT_EQ(files, 1u);
+
+  // The same on the command line, with the text summary.
+  const CliRun t = hamilton("estimate " + q(data_) + " " + q(bad) + " --out-dir " + q(tmp.path / "out2"));
+  EXPECT_EQ(t.code, 1);
+  EXPECT_NE(t.output.find("2 datasets, 1 ok, 1 failed"), std::string::npos) << t.output;
+  EXPECT_NE(t.output.find("gyro.csv:"), std::string::npos) << t.output;
+}
+
+TEST_F(EstimateCli, BadInputAndBadUsageGiveClearErrorsAndLeaveNoFile) {
+  TempDir tmp("err");
+  const fs::path out = tmp.path / "e.csv";
+  // Bad usage: exit 2.
+  EXPECT_EQ(hamilton("estimate " + q(data_)).code, 2);                                  // no --out
+  EXPECT_EQ(hamilton("estimate " + q(data_) + " --method kalman --out " + q(out)).code, 2);
+  EXPECT_EQ(hamilton("estimate " + q(data_) + " --at sometimes --out " + q(out)).code, 2);
+  EXPECT_EQ(hamilton("estimate " + q(data_) + " " + q(data_) + " --out " + q(out)).code, 2);
+  EXPECT_EQ(hamilton("estimate --out " + q(out)).code, 2);
+  // Bad input: exit 1, FILE:LINE message, no output file.
+  const fs::path bad = tmp.path / "bad";
+  fs::copy(data_, bad, fs::copy_options::recursive);
+  {
+    std::ofstream s(bad / "stars.csv", std::ios::app);
+    s << "1e9,unknown-tracker,1,0,0,1,0,0\n";
+  }
+  const CliRun r = hamilton("estimate " + q(bad) + " --out " + q(out));
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.output.find("stars.csv:"), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(out));
+  const CliRun missing = hamilton("estimate " + q(tmp.path / "nowhere") + " --out " + q(out));
+  EXPECT_EQ(missing.code, 1);
+  EXPECT_NE(missing.output.find("dataset.json"), std::string::npos) << missing.output;
+  EXPECT_FALSE(fs::exists(out));
+  // An existing output survives a failed run byte for byte.
+  {
+    std::ofstream o(out);
+    o << "previous\n";
+  }
+  EXPECT_EQ(hamilton("estimate " + q(bad) + " --out " + q(out)).code, 1);
+  std::ifstream in(out);
+  std::stringstream content;
+  content << in.rdbuf();
+  EXPECT_EQ(content.str(), "previous\n");
+}
+
+TEST_F(EstimateCli, HelpShowsAnExample) {
+  const CliRun r = hamilton("estimate --help");
+  EXPECT_EQ(r.code, 0);
+  EXPECT_NE(r.output.find("Example"), std::string::npos);
+  EXPECT_NE(r.output.find("--method"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace hamilton
