@@ -22,6 +22,8 @@ add_library(hamilton_batch STATIC
   src/batch/preintegration.cpp
   src/batch/residuals.cpp
   src/batch/banded_covariance.cpp
+  src/batch/solver.cpp
+  src/batch/solver_window.cpp
 )
 set_target_properties(hamilton_batch PROPERTIES POSITION_INDEPENDENT_CODE ON)
 target_link_libraries(hamilton_batch PUBLIC hamilton_estimation Ceres::ceres PRIVATE hamilton_warnings)

@@ -1,0 +1,223 @@
+// hamilton — the batch (fixed-interval, nonlinear least-squares) attitude and gyro-bias solver.
+//
+// This header does NOT include Ceres: the solver wraps Ceres in its sources, so callers (the CLI,
+// the tests) see only hamilton value types. It lives in hamilton/estimation/batch/ with the
+// solver's building blocks (manifold.hpp, preintegration.hpp, residuals.hpp, banded_covariance.hpp).
+//
+// Conventions (docs/conventions.md, models.hpp, exactly as the MEKF and the RTS smoother):
+//   * attitude q_I_B (B relative to I; maps B-components to I-components), stored [x, y, z, w];
+//   * error state x = [δθ; δb] ∈ ℝ⁶: q_true = q̂ ⊗ Exp(δθ) (body frame, full angle [rad]),
+//     b_true = b̂ + δb [rad/s];
+//   * gyro bias in the BODY frame: ω̂_B = R_B_G ω_G − b̂_B; gyro samples are mean rates over
+//     (t_previous, t]; the first sample of a record only marks where the data starts;
+//   * star model b_S = transform(q_I_B ⊗ q_B_S, r_I) + tangent-plane noise, σ per star
+//     (StarObservation::sigma, or the tracker's default where it is 0).
+//
+// The problem (docs/batch.md has the derivation and the choices):
+//   * one epoch per distinct exposure time (exposures of several trackers at the same time form
+//     one epoch), with an attitude block on BodyQuaternionManifold;
+//   * one GyroIntervalCost per interval between consecutive epochs (Forster preintegration with a
+//     first-order bias correction; re-preintegrated when |J_b (b − b̄)| exceeds
+//     BatchOptions::repreintegration_threshold);
+//   * bias: one constant block, or a random walk (a block per epoch) with BiasRandomWalkCost
+//     between neighbours; always a BiasPriorCost on the first (or only) bias block;
+//   * one StarCost per star, optionally under a robust loss, with GMAT-style σ-editing in an
+//     outer loop;
+//   * initialization from an MEKF forward pass (default) or from per-epoch QUEST chained by the
+//     gyro;
+//   * covariance of [δθ; δb] at every epoch in O(N) by selected inversion of the block-tridiagonal
+//     (random walk) or arrow-shaped (constant bias) Gauss–Newton information JᵀJ, assembled from
+//     the cost functions' own Jacobians at the solution;
+//   * optionally overlapping windows with blended joins for long data sets.
+//
+// Errors: invalid input or options throw BatchError (a std::invalid_argument) with a message
+// that says what is wrong, before any work is done. Nothing throws inside the per-residual loops.
+#pragma once
+
+#include <hamilton/core/quaternion.hpp>
+#include <hamilton/estimation/measurements.hpp>
+#include <hamilton/estimation/models.hpp>
+
+#include <Eigen/Core>
+
+#include <cstddef>
+#include <functional>
+#include <span>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace hamilton::batch {
+
+/// Thrown for unusable input (no exposures, gyro samples that do not cover the exposures, a
+/// tracker index out of range, non-positive noise) or bad options, and when the data do not
+/// determine the state (a singular information matrix).
+class BatchError : public std::invalid_argument {
+ public:
+  using std::invalid_argument::invalid_argument;
+};
+
+/// How the gyro bias b_B is modelled.
+enum class BiasModel {
+  constant,     ///< one bias block for the whole window (rrw is ignored)
+  random_walk,  ///< a bias block per epoch, tied by the random walk ḃ = η_u (needs rrw > 0)
+};
+
+/// Robust loss applied to each star residual (2-vector, whitened). s = |r|² (a χ²(2) variable).
+enum class Loss {
+  none,    ///< ρ(s) = s (plain least squares)
+  huber,   ///< ceres::HuberLoss(loss_scale): quadratic for |r| ≤ loss_scale, linear beyond
+  cauchy,  ///< ceres::CauchyLoss(loss_scale): ρ(s) = a² log(1 + s/a²)
+};
+
+/// How the first guess of every attitude and bias block is obtained.
+enum class Initialization {
+  mekf,         ///< the MEKF forward pass (hamilton::Mekf with gating) at every epoch (default)
+  quest_chain,  ///< QUEST on the stars of every epoch; epochs without a usable QUEST solution are
+                ///< propagated with the gyro from the nearest epoch that has one; bias = prior mean
+};
+
+/// Sparse linear solver used inside Levenberg–Marquardt (see docs/batch.md for measurements).
+enum class LinearSolver {
+  sparse_normal_cholesky,  ///< Cholesky of JᵀJ with a fill-reducing ordering (default: O(N) here)
+  sparse_schur,            ///< eliminates the attitude blocks first, then a sparse Cholesky
+};
+
+/// What the progress callback receives (for a CLI progress bar). Called from the solving thread.
+struct BatchProgress {
+  enum class Stage { initialization, solve, covariance, done };
+  Stage stage = Stage::initialization;
+  std::size_t window = 0;     ///< 0-based window index
+  std::size_t windows = 1;    ///< number of windows
+  int pass = 0;               ///< σ-editing pass (0 = first solve)
+  int iteration = 0;          ///< Levenberg–Marquardt iteration within the pass
+  double cost = 0.0;          ///< current Ceres cost ½ Σ ρ(|r|²) (dimensionless)
+};
+
+/// Options. All defaults are usable for star trackers at the arcsecond level and navigation or
+/// tactical gyros.
+struct BatchOptions {
+  /// Bias model. Default random_walk (the MEKF's model).
+  BiasModel bias_model = BiasModel::random_walk;
+  /// Reserved for bias blocks that span several epochs (piecewise-constant random walk). Only 0
+  /// (one bias block per epoch) is implemented; any other value throws BatchError. [s]
+  double bias_segment_seconds = 0.0;
+  /// 1σ of each component of the prior on the first bias block [rad/s], prior mean zero. Used when
+  /// GyroModel::bias_sigma is empty. Default 1e-4 rad/s, the MEKF's default_bias_sigma.
+  double default_bias_sigma = 1e-4;
+  /// Robust loss on the star residuals. Default none.
+  Loss loss = Loss::none;
+  /// Scale a of the robust loss, in units of the whitened residual (σ). Must be > 0. Default 3.
+  double loss_scale = 3.0;
+  /// σ-editing multiplier k: a star is edited (left out) when its normalized residual
+  /// ρ = |r|/√2 (per-axis RMS of the whitened residual) exceeds k times the RMS of ρ over the
+  /// stars kept. 0 (default) disables editing. Must be 0 or ≥ 1.
+  double edit_sigma = 0.0;
+  /// Maximum number of re-solves of the editing loop (≥ 1). Default 10.
+  int max_edit_passes = 10;
+  /// Initialization method. Default mekf.
+  Initialization initialization = Initialization::mekf;
+  /// Window length [s]; 0 (default) solves all data in one window. Must be 0 or > the overlap.
+  double window_seconds = 0.0;
+  /// Overlap of consecutive windows [s] (≥ 0); the joins are blended across it. Default 600 s.
+  double window_overlap_seconds = 600.0;
+  /// Levenberg–Marquardt iterations per solve (≥ 1). Default 50.
+  int max_iterations = 50;
+  /// Threads for Ceres' evaluation and linear algebra (≥ 1). Default 1.
+  int num_threads = 1;
+  /// Linear solver. Default sparse_normal_cholesky.
+  LinearSolver linear_solver = LinearSolver::sparse_normal_cholesky;
+  /// Re-preintegrate an interval (at the current bias) when its first-order bias correction
+  /// |J_b (b − b̄)| exceeds this [rad], and solve again. Must be > 0. Default 1e-4 rad.
+  double repreintegration_threshold = 1e-4;
+  /// Relative cost-decrease tolerance of the solver (Ceres function_tolerance). Default 1e-12.
+  double function_tolerance = 1e-12;
+  /// Use the autodiff (ceres::Jet) versions of the star and gyro-interval residuals instead of the
+  /// analytic ones (same residuals; for cross-checks and bench/batch_bench.cpp). Default false.
+  bool autodiff_residuals = false;
+  /// Optional progress callback; empty by default.
+  std::function<void(const BatchProgress&)> progress;
+};
+
+/// The estimate at one time.
+struct BatchEpoch {
+  double t = 0.0;                                     ///< [s]
+  Quaternion q_I_B = Quaternion::identity();          ///< attitude, canonical sign (w ≥ 0)
+  Eigen::Vector3d bias_B = Eigen::Vector3d::Zero();   ///< gyro bias in B [rad/s]
+  /// Covariance of [δθ; δb] about (q_I_B, bias_B) [rad², rad²/s, rad²/s²], symmetric PSD.
+  Matrix6d P = Matrix6d::Zero();
+};
+
+/// Why a star was left out of the final solution.
+enum class EditReason {
+  sigma_edit,  ///< normalized residual above edit_sigma × RMS
+  invalid,     ///< unusable data (non-unit or non-finite vectors, σ ≤ 0): never used
+};
+
+/// One star left out of the final solution.
+struct EditRecord {
+  double t = 0.0;                   ///< exposure time [s]
+  std::size_t tracker = 0;          ///< tracker index
+  std::size_t index = 0;            ///< index of the star in its exposure
+  std::string star_id;              ///< catalog identifier (may be empty)
+  double normalized_residual = 0.0; ///< ρ = |r|/√2 at the final solution (σ units; 0 if invalid)
+  int pass = 0;                     ///< editing pass from which on it was left out (1-based; 0 if invalid)
+  EditReason reason = EditReason::sigma_edit;
+};
+
+/// Wall-clock time spent in each stage [s].
+struct BatchTimings {
+  double initialization = 0.0;  ///< MEKF or QUEST chain
+  double assembly = 0.0;        ///< preintegration and problem construction (all passes)
+  double solve = 0.0;           ///< Ceres (all passes)
+  double covariance = 0.0;      ///< information assembly and selected inversion
+  double total = 0.0;
+};
+
+/// The result of solve_batch.
+struct BatchResult {
+  /// One estimate per distinct exposure time, in time order.
+  std::vector<BatchEpoch> epochs;
+  /// cross[k] = Cov([δθ_k; δb_k], [δθ_{k+1}; δb_{k+1}]) (6×6), k = 0 … N−2: the joint
+  /// (block-tridiagonal) posterior used by batch_at_gyro. Within a window; across a join the
+  /// blended estimate has no exact joint covariance and the entry is that of the later window.
+  std::vector<Matrix6d> cross;
+  /// Every star left out of the final solution (σ-edited or invalid), in time order.
+  std::vector<EditRecord> edits;
+  BiasModel bias_model = BiasModel::random_walk;  ///< the model used
+  int iterations = 0;                   ///< Levenberg–Marquardt iterations, all passes and windows
+  int passes = 0;                       ///< solves (editing and re-preintegration passes), all windows
+  int repreintegrations = 0;            ///< passes caused by re-preintegration
+  double final_cost = 0.0;              ///< Ceres cost ½ Σ ρ(|r|²) at the end (sum over windows)
+  std::size_t stars_used = 0;           ///< star residuals in the final solution(s)
+  double star_rms = 0.0;                ///< RMS of ρ over the stars used (≈ 1 for a consistent model)
+  std::size_t windows = 1;              ///< number of windows solved
+  bool converged = true;                ///< every Ceres solve ended with CONVERGENCE
+  std::string termination;              ///< Ceres' message of the last solve that did not converge, else of the last solve
+  BatchTimings timings;
+};
+
+/// Solves the batch problem over all exposures (see the file comment). `trackers` is indexed by
+/// StarExposure::tracker; `samples` must be in strictly increasing time order and cover every
+/// exposure (a row at or before the first exposure time and one at or after the last);
+/// `exposures` may come in any order. Preconditions checked (BatchError): at least one exposure
+/// with at least one star in total; gyro.arw > 0; gyro.rrw > 0 for random_walk; options in range;
+/// tracker indices valid; unit mountings.
+BatchResult solve_batch(const GyroModel& gyro, std::span<const StarTracker> trackers,
+                        std::span<const GyroSample> samples, std::span<const StarExposure> exposures,
+                        const BatchOptions& options = {});
+
+/// Estimates at the gyro sample times t with result.epochs.front().t ≤ t ≤ result.epochs.back().t
+/// (samples at an epoch time get that epoch), by the exact Gaussian bridge between the two
+/// neighbouring epochs k, k+1: with the error-state transitions of gyro_error_transition (the
+/// MEKF's exact Φ, Q_d) from k to t (Φ₁, Q₁) and from t to k+1 (Φ₂, Q₂), the state at t given
+/// x_k and x_{k+1} is Gaussian with
+///   K = Q₁ Φ₂ᵀ (Φ₂ Q₁ Φ₂ᵀ + Q₂)⁺,  x_t = (I − K Φ₂) Φ₁ x_k + K x_{k+1} + ε,  Cov ε = Q₁ − K Φ₂ Q₁,
+/// evaluated about the gyro propagation of epoch k, and the joint posterior of (x_k, x_{k+1})
+/// (result.epochs[k].P, result.cross[k], result.epochs[k+1].P) gives the mean and covariance.
+/// This is the RTS smoother at gyro resolution. `gyro` and `samples` must be those given to
+/// solve_batch. Throws BatchError if the result is empty or inconsistent.
+std::vector<BatchEpoch> batch_at_gyro(const GyroModel& gyro, std::span<const GyroSample> samples,
+                                      const BatchResult& result);
+
+}  // namespace hamilton::batch

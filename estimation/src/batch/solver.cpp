@@ -1,0 +1,555 @@
+// The public entry points of the batch solver: validation, grouping into epochs, windows and their
+// joins, initialization (MEKF or QUEST chain) and the gyro-rate bridge. No Ceres here: the Ceres
+// problem lives in solver_window.cpp, so that this file compiles quickly.
+#include "solver_internal.hpp"
+
+#include <hamilton/core/manifold.hpp>
+#include <hamilton/estimation/batch/preintegration.hpp>
+#include <hamilton/estimation/mekf.hpp>
+#include <hamilton/estimation/wahba.hpp>
+
+#include <Eigen/Eigenvalues>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <optional>
+#include <sstream>
+#include <string>
+
+namespace hamilton::batch {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+[[noreturn]] void fail(const std::string& why) { throw BatchError("solve_batch: " + why); }
+
+bool finite_positive(double x) { return std::isfinite(x) && x > 0.0; }
+
+void validate(const GyroModel& gyro, std::span<const StarTracker> trackers, std::span<const GyroSample> samples,
+              std::span<const StarExposure> exposures, const BatchOptions& o) {
+  if (!finite_positive(o.loss_scale)) fail("loss_scale must be finite and > 0");
+  if (!(std::isfinite(o.edit_sigma) && (o.edit_sigma == 0.0 || o.edit_sigma >= 1.0))) {
+    fail("edit_sigma must be 0 (no editing) or >= 1");
+  }
+  if (o.max_edit_passes < 1) fail("max_edit_passes must be >= 1");
+  if (o.max_iterations < 1) fail("max_iterations must be >= 1");
+  if (o.num_threads < 1) fail("num_threads must be >= 1");
+  if (!(std::isfinite(o.window_overlap_seconds) && o.window_overlap_seconds >= 0.0)) {
+    fail("window_overlap_seconds must be finite and >= 0");
+  }
+  if (!(std::isfinite(o.window_seconds) &&
+        (o.window_seconds == 0.0 || o.window_seconds > o.window_overlap_seconds))) {
+    fail("window_seconds must be 0 (one window) or longer than window_overlap_seconds");
+  }
+  if (o.bias_segment_seconds != 0.0) fail("bias_segment_seconds: only 0 (a bias block per epoch) is implemented");
+  if (!finite_positive(o.repreintegration_threshold)) fail("repreintegration_threshold must be finite and > 0");
+  if (!finite_positive(o.function_tolerance)) fail("function_tolerance must be finite and > 0");
+  if (!finite_positive(o.default_bias_sigma)) fail("default_bias_sigma must be finite and > 0");
+  if (gyro.bias_sigma && !finite_positive(*gyro.bias_sigma)) fail("gyro.bias_sigma must be finite and > 0");
+  if (!finite_positive(gyro.arw)) fail("the gyro angle random walk (arw) must be finite and > 0");
+  if (o.bias_model == BiasModel::random_walk && !finite_positive(gyro.rrw)) {
+    fail("the random-walk bias model needs a finite rate random walk rrw > 0 (or use BiasModel::constant)");
+  }
+  if (!gyro.q_B_G.is_unit(1e-9)) fail("the gyro mounting q_B_G must be a unit quaternion");
+  for (std::size_t j = 0; j < trackers.size(); ++j) {
+    if (!trackers[j].q_B_S.is_unit(1e-9)) fail("tracker " + std::to_string(j) + ": mounting q_B_S must be unit");
+    if (!(std::isfinite(trackers[j].sigma) && trackers[j].sigma >= 0.0)) {
+      fail("tracker " + std::to_string(j) + ": sigma must be finite and >= 0");
+    }
+  }
+  if (exposures.empty()) fail("no star exposures");
+  std::size_t stars = 0;
+  double t_min = exposures.front().t, t_max = t_min;
+  for (const StarExposure& e : exposures) {
+    if (!std::isfinite(e.t)) fail("an exposure time is not finite");
+    if (e.tracker >= trackers.size()) {
+      fail("an exposure at t = " + std::to_string(e.t) + " names tracker " + std::to_string(e.tracker) + " but only " +
+           std::to_string(trackers.size()) + " trackers are given");
+    }
+    stars += e.stars.size();
+    t_min = std::min(t_min, e.t);
+    t_max = std::max(t_max, e.t);
+  }
+  if (stars == 0) fail("the exposures contain no stars");
+  if (samples.size() < 2) fail("need at least two gyro samples");
+  for (std::size_t i = 0; i < samples.size(); ++i) {
+    if (!std::isfinite(samples[i].t) || !samples[i].omega_G.allFinite()) fail("a gyro sample is not finite");
+    if (i > 0 && !(samples[i].t > samples[i - 1].t)) {
+      fail("gyro time stamps must be strictly increasing (at t = " + std::to_string(samples[i].t) + ")");
+    }
+  }
+  if (samples.front().t > t_min || samples.back().t < t_max) {
+    std::ostringstream out;
+    out.precision(17);
+    out << "the gyro samples [" << samples.front().t << ", " << samples.back().t
+        << "] s do not cover the exposures [" << t_min << ", " << t_max << "] s";
+    fail(out.str());
+  }
+}
+
+bool usable(const StarObservation& s) {
+  return s.b_S.allFinite() && s.r_I.allFinite() && std::abs(s.b_S.norm() - 1.0) <= 1e-6 &&
+         std::abs(s.r_I.norm() - 1.0) <= 1e-6 && std::isfinite(s.sigma) && s.sigma > 0.0;
+}
+
+// The window's data: epochs [first, last] of the sorted exposures.
+detail::PreparedData prepare(std::span<const StarExposure* const> sorted, std::span<const StarTracker> trackers) {
+  detail::PreparedData d;
+  for (const StarExposure* e : sorted) {
+    if (d.t.empty() || e->t != d.t.back()) {
+      d.t.push_back(e->t);
+      d.star_begin.push_back(d.stars.size());
+    }
+    const StarTracker& tr = trackers[e->tracker];
+    for (std::size_t i = 0; i < e->stars.size(); ++i) {
+      detail::PreparedStar s;
+      s.epoch = d.t.size() - 1;
+      s.tracker = e->tracker;
+      s.index = i;
+      s.q_B_S = tr.q_B_S;
+      s.obs = e->stars[i];
+      if (s.obs.sigma == 0.0) s.obs.sigma = tr.sigma;
+      if (usable(s.obs)) d.stars.push_back(std::move(s));
+    }
+  }
+  d.star_begin.push_back(d.stars.size());
+  return d;
+}
+
+// Samples from the row at or before t0 to the row at or after t1.
+std::span<const GyroSample> sample_range(std::span<const GyroSample> samples, double t0, double t1) {
+  auto first = std::upper_bound(samples.begin(), samples.end(), t0,
+                                [](double t, const GyroSample& s) { return t < s.t; });
+  if (first != samples.begin()) --first;
+  auto last = std::lower_bound(samples.begin(), samples.end(), t1,
+                               [](const GyroSample& s, double t) { return s.t < t; });
+  if (last != samples.end()) ++last;
+  return samples.subspan(static_cast<std::size_t>(first - samples.begin()),
+                         static_cast<std::size_t>(last - first));
+}
+
+
+
+struct WindowOut {
+  BatchResult r;
+  std::vector<double> t;  // the window's epoch times
+};
+
+// Joins. Every window's estimate at t is weighted by the distance from t to the nearest edge of
+// that window (an edge at an end of the data does not count: there no other window can do better),
+//   u_w(t) = min(t − s_w, e_w − t) ≥ 0,
+// and the estimates of the windows that contain t are averaged with the normalized weights, in the
+// tangent space of the heaviest one: q = q_ref ⊞ Σ ŵ_w (q_w ⊟ q_ref), b = Σ ŵ_w b_w, P = Σ ŵ_w P_w.
+// Each weight falls continuously to zero at its window's edge, so the merged estimate is continuous
+// in t whatever the windows disagree on (no jump at a join), and each window counts most where it
+// has data on both sides (far from its edges, where it is closest to the single-window solution).
+// Edits are taken from the window that weighs most at the edit's time.
+void merge_windows(const std::vector<std::pair<double, double>>& windows, std::vector<WindowOut>& outs,
+                   BatchResult& result) {
+  const double data_start = windows.front().first, data_end = windows.back().second;
+  auto weight = [&](std::size_t w, double t) {
+    const double left = windows[w].first <= data_start ? HUGE_VAL : t - windows[w].first;
+    const double right = windows[w].second >= data_end ? HUGE_VAL : windows[w].second - t;
+    const double u = std::min(left, right);
+    return std::isinf(u) ? 1e300 : std::max(u, 0.0);
+  };
+  auto local = [&](std::size_t w, double t) -> std::optional<std::size_t> {
+    const std::vector<double>& tw = outs[w].t;
+    const auto it = std::lower_bound(tw.begin(), tw.end(), t);
+    if (it == tw.end() || *it != t) return std::nullopt;
+    return static_cast<std::size_t>(it - tw.begin());
+  };
+  std::vector<double> T;  // all epoch times
+  for (const WindowOut& o : outs) T.insert(T.end(), o.t.begin(), o.t.end());
+  std::sort(T.begin(), T.end());
+  T.erase(std::unique(T.begin(), T.end()), T.end());
+  result.epochs.reserve(T.size());
+  result.cross.reserve(T.size() - 1);
+  std::size_t first = 0;  // first window that may contain the current epoch
+  for (std::size_t k = 0; k < T.size(); ++k) {
+    const double t = T[k];
+    while (windows[first].second < t) ++first;
+    struct Part {
+      std::size_t w, i;
+      double u;
+    };
+    std::vector<Part> parts;
+    for (std::size_t w = first; w < windows.size() && windows[w].first <= t; ++w) {
+      if (const auto i = local(w, t)) parts.push_back({w, *i, weight(w, t)});
+    }
+    const auto heaviest = std::max_element(parts.begin(), parts.end(), [](const Part& a, const Part& b) { return a.u < b.u; });
+    double total = 0.0;
+    for (const Part& part : parts) total += part.u;
+    BatchEpoch e = outs[heaviest->w].r.epochs[heaviest->i];
+    const Quaternion q_ref = e.q_I_B;
+    if (parts.size() > 1 && total > 0.0) {
+      Eigen::Vector3d dtheta = Eigen::Vector3d::Zero();
+      e.bias_B.setZero();
+      e.P.setZero();
+      for (const Part& part : parts) {
+        const double a = part.u / total;
+        const BatchEpoch& f = outs[part.w].r.epochs[part.i];
+        dtheta += a * boxminus(f.q_I_B, q_ref);
+        e.bias_B += a * f.bias_B;
+        e.P += a * f.P;
+      }
+      e.q_I_B = canonical(boxplus(q_ref, dtheta));
+    }
+    result.epochs.push_back(e);
+    if (k + 1 == T.size()) break;
+    // Cross-covariance to the next epoch: from the windows that hold both, weighted the same way.
+    Matrix6d cross = Matrix6d::Zero();
+    double cross_total = 0.0;
+    for (const Part& part : parts) {
+      if (!local(part.w, T[k + 1])) continue;
+      const double a = std::max(part.u, 1e-300);
+      cross += a * outs[part.w].r.cross[part.i];
+      cross_total += a;
+    }
+    if (cross_total > 0.0) cross /= cross_total;
+    result.cross.push_back(cross);
+  }
+  for (std::size_t v = 0; v < outs.size(); ++v) {
+    for (EditRecord& ed : outs[v].r.edits) {
+      bool best = true;
+      for (std::size_t w = 0; w < outs.size(); ++w) {
+        if (w != v && windows[w].first <= ed.t && ed.t <= windows[w].second &&
+            (weight(w, ed.t) > weight(v, ed.t) || (weight(w, ed.t) == weight(v, ed.t) && w < v))) {
+          best = false;
+        }
+      }
+      if (best) result.edits.push_back(std::move(ed));
+    }
+  }
+}
+
+}  // namespace
+
+namespace detail {
+
+InitialGuess initialize(const GyroModel& gyro, std::span<const StarTracker> trackers,
+                        std::span<const GyroSample> samples, std::span<const StarExposure* const> exposures,
+                        const PreparedData& data, const BatchOptions& options, double bias_sigma) {
+  const std::size_t N = data.t.size();
+  std::vector<std::optional<Quaternion>> q(N);
+  std::vector<std::optional<Eigen::Vector3d>> b(N);
+
+  if (options.initialization == Initialization::mekf) {
+    MekfParameters p;
+    p.gyro = gyro;
+    p.gyro.bias_sigma = bias_sigma;
+    p.trackers.assign(trackers.begin(), trackers.end());
+    Mekf filter(p);
+    std::size_t ie = 0;
+    std::size_t k = 0;
+    auto drain = [&]() {
+      for (const MekfEpoch& e : filter.take_epochs()) {
+        if (e.kind != MekfEpoch::Kind::measurement) continue;
+        while (k < N && data.t[k] < e.t) ++k;
+        if (k < N && data.t[k] == e.t) {
+          q[k] = e.q_I_B;
+          b[k] = e.bias_B;
+        }
+      }
+    };
+    for (const GyroSample& g : samples) {
+      while (ie < exposures.size() && exposures[ie]->t <= g.t) filter.add_exposure(*exposures[ie++]);
+      filter.add_gyro(g);
+      drain();
+    }
+    while (ie < exposures.size()) filter.add_exposure(*exposures[ie++]);
+    filter.finish();
+    drain();
+  } else {
+    for (std::size_t k = 0; k < N; ++k) {
+      std::vector<VectorPair> pairs;
+      for (std::size_t i = data.star_begin[k]; i < data.star_begin[k + 1]; ++i) {
+        const PreparedStar& s = data.stars[i];
+        pairs.push_back(VectorPair{rotate(s.q_B_S, s.obs.b_S), s.obs.r_I, s.obs.sigma});
+      }
+      if (pairs.size() < 2) continue;
+      try {
+        q[k] = quest(pairs).q_I_B;
+      } catch (const WahbaError&) {  // degenerate geometry: this epoch is chained by the gyro
+      }
+    }
+  }
+
+  // Bias: nearest known value, else the prior mean (zero).
+  InitialGuess out;
+  std::vector<Eigen::Vector3d> bias(N, Eigen::Vector3d::Zero());
+  {
+    std::optional<Eigen::Vector3d> last;
+    for (std::size_t k = 0; k < N; ++k) {
+      if (b[k]) last = b[k];
+      if (last) bias[k] = *last;
+    }
+    std::optional<Eigen::Vector3d> next;
+    for (std::size_t k = N; k-- > 0;) {
+      if (b[k]) next = b[k];
+      if (!b[k] && next && !last) bias[k] = *next;
+    }
+    // Epochs before the first known bias take that first value.
+    std::size_t first_known = N;
+    for (std::size_t k = 0; k < N; ++k) {
+      if (b[k]) {
+        first_known = k;
+        break;
+      }
+    }
+    for (std::size_t k = 0; k < first_known && first_known < N; ++k) bias[k] = *b[first_known];
+  }
+
+  // Attitudes missing: chained by the gyro from the nearest epoch that has one.
+  std::size_t anchor = N;
+  for (std::size_t k = 0; k < N; ++k) {
+    if (q[k]) {
+      anchor = k;
+      break;
+    }
+  }
+  if (anchor == N) {
+    anchor = 0;
+    q[0] = Quaternion::identity();
+  }
+  auto delta = [&](std::size_t k) {
+    return preintegrate_gyro(samples, data.t[k], data.t[k + 1], bias[k], gyro).delta_q;
+  };
+  for (std::size_t k = anchor; k-- > 0;) q[k] = (*q[k + 1] * delta(k).conjugate()).normalized();
+  for (std::size_t k = anchor + 1; k < N; ++k) {
+    if (!q[k]) q[k] = (*q[k - 1] * delta(k - 1)).normalized();
+  }
+  out.q.reserve(N);
+  for (std::size_t k = 0; k < N; ++k) out.q.push_back(*q[k]);
+  if (options.bias_model == BiasModel::random_walk) {
+    out.b = bias;
+  } else {
+    // The filter's last estimate has seen all the data.
+    out.b = {bias.back()};
+  }
+  return out;
+}
+
+}  // namespace detail
+
+BatchResult solve_batch(const GyroModel& gyro, std::span<const StarTracker> trackers,
+                        std::span<const GyroSample> samples, std::span<const StarExposure> exposures,
+                        const BatchOptions& options) {
+  const auto t_start = Clock::now();
+  validate(gyro, trackers, samples, exposures, options);
+  const double bias_sigma = gyro.bias_sigma ? *gyro.bias_sigma : options.default_bias_sigma;
+
+  std::vector<const StarExposure*> sorted;
+  sorted.reserve(exposures.size());
+  for (const StarExposure& e : exposures) sorted.push_back(&e);
+  std::stable_sort(sorted.begin(), sorted.end(), [](const auto* a, const auto* b) { return a->t < b->t; });
+
+  BatchResult result;
+  result.bias_model = options.bias_model;
+  // Unusable stars are reported once, up front.
+  for (const StarExposure* e : sorted) {
+    for (std::size_t i = 0; i < e->stars.size(); ++i) {
+      StarObservation s = e->stars[i];
+      if (s.sigma == 0.0) s.sigma = trackers[e->tracker].sigma;
+      if (usable(s)) continue;
+      EditRecord r;
+      r.t = e->t;
+      r.tracker = e->tracker;
+      r.index = i;
+      r.star_id = s.star_id;
+      r.reason = EditReason::invalid;
+      result.edits.push_back(std::move(r));
+    }
+  }
+
+  // Windows [s_w, e_w] over the exposure times.
+  const double t_first = sorted.front()->t, t_last = sorted.back()->t;
+  std::vector<std::pair<double, double>> windows;
+  if (options.window_seconds == 0.0 || t_last - t_first <= options.window_seconds) {
+    windows.emplace_back(t_first, t_last);
+  } else {
+    // n windows of the full length, evenly spaced so that the last one ends at the data: every
+    // overlap is then at least window_overlap_seconds, and no window is short (a short window
+    // would estimate the bias poorly at the join).
+    const double W = options.window_seconds, O = options.window_overlap_seconds;
+    const double n = std::ceil((t_last - t_first - O) / (W - O));
+    const std::size_t count = static_cast<std::size_t>(std::max(2.0, n));
+    const double step = (t_last - t_first - W) / static_cast<double>(count - 1);
+    for (std::size_t w = 0; w < count; ++w) {
+      const double s = t_first + static_cast<double>(w) * step;
+      windows.emplace_back(s, w + 1 == count ? t_last : s + W);
+    }
+  }
+  // A data gap longer than a window leaves windows without exposures: drop them.
+  std::erase_if(windows, [&](const std::pair<double, double>& win) {
+    const auto lo = std::lower_bound(sorted.begin(), sorted.end(), win.first,
+                                     [](const auto* e, double t) { return e->t < t; });
+    return lo == sorted.end() || (*lo)->t > win.second;
+  });
+  result.windows = windows.size();
+
+  std::vector<WindowOut> outs(windows.size());
+  double rms_sum = 0.0;
+  std::size_t used_total = 0;
+  for (std::size_t w = 0; w < windows.size(); ++w) {
+    const auto [ws, we] = windows[w];
+    const auto lo = std::lower_bound(sorted.begin(), sorted.end(), ws, [](const auto* e, double t) { return e->t < t; });
+    const auto hi = std::upper_bound(sorted.begin(), sorted.end(), we, [](double t, const auto* e) { return t < e->t; });
+    const std::span<const StarExposure* const> part(&*lo, static_cast<std::size_t>(hi - lo));
+    const detail::PreparedData data = prepare(part, trackers);
+    const std::span<const GyroSample> range = sample_range(samples, data.t.front(), data.t.back());
+
+    if (options.progress) {
+      BatchProgress p;
+      p.stage = BatchProgress::Stage::initialization;
+      p.window = w;
+      p.windows = windows.size();
+      options.progress(p);
+    }
+    const auto ti = Clock::now();
+    detail::InitialGuess guess = detail::initialize(gyro, trackers, range, part, data, options, bias_sigma);
+    result.timings.initialization += std::chrono::duration<double>(Clock::now() - ti).count();
+
+    WindowOut& o = outs[w];
+    o.r.bias_model = options.bias_model;
+    detail::solve_window(gyro, range, data, std::move(guess), options, bias_sigma, w, windows.size(), o.r);
+    o.t = data.t;
+    result.iterations += o.r.iterations;
+    result.passes += o.r.passes;
+    result.repreintegrations += o.r.repreintegrations;
+    result.final_cost += o.r.final_cost;
+    result.stars_used += o.r.stars_used;
+    rms_sum += o.r.star_rms * o.r.star_rms * static_cast<double>(o.r.stars_used);
+    used_total += o.r.stars_used;
+    if (!o.r.converged) {
+      result.converged = false;
+      result.termination = o.r.termination;
+    } else if (result.converged) {
+      result.termination = o.r.termination;
+    }
+    result.timings.assembly += o.r.timings.assembly;
+    result.timings.solve += o.r.timings.solve;
+    result.timings.covariance += o.r.timings.covariance;
+  }
+  result.star_rms = used_total > 0 ? std::sqrt(rms_sum / static_cast<double>(used_total)) : 0.0;
+
+  if (outs.size() == 1) {
+    result.epochs = std::move(outs[0].r.epochs);
+    result.cross = std::move(outs[0].r.cross);
+    for (EditRecord& e : outs[0].r.edits) result.edits.push_back(std::move(e));
+  } else {
+    merge_windows(windows, outs, result);
+  }
+  std::stable_sort(result.edits.begin(), result.edits.end(),
+                   [](const EditRecord& a, const EditRecord& b) { return a.t < b.t; });
+  result.timings.total = std::chrono::duration<double>(Clock::now() - t_start).count();
+  if (options.progress) {
+    BatchProgress p;
+    p.stage = BatchProgress::Stage::done;
+    p.window = windows.size() - 1;
+    p.windows = windows.size();
+    p.cost = result.final_cost;
+    options.progress(p);
+  }
+  return result;
+}
+
+namespace {
+
+// Pseudo-inverse of a PSD 6×6 matrix after scaling to unit diagonal (the units of the attitude and
+// bias parts differ by many decades); exactly singular directions (the bias of the constant model,
+// whose process noise is zero) are dropped.
+Matrix6d psd_pseudo_inverse(const Matrix6d& S) {
+  Vector6d d = S.diagonal();
+  for (int i = 0; i < 6; ++i) d[i] = d[i] > 0.0 ? 1.0 / std::sqrt(d[i]) : 0.0;
+  const Matrix6d scaled = d.asDiagonal() * S * d.asDiagonal();
+  const Eigen::SelfAdjointEigenSolver<Matrix6d> eig(0.5 * (scaled + scaled.transpose()));
+  const Vector6d lambda = eig.eigenvalues();
+  const double tol = 1e-12 * std::max(1.0, lambda.cwiseAbs().maxCoeff());
+  Vector6d inv;
+  for (int i = 0; i < 6; ++i) inv[i] = lambda[i] > tol ? 1.0 / lambda[i] : 0.0;
+  const Matrix6d pinv = eig.eigenvectors() * inv.asDiagonal() * eig.eigenvectors().transpose();
+  return d.asDiagonal() * pinv * d.asDiagonal();
+}
+
+}  // namespace
+
+std::vector<BatchEpoch> batch_at_gyro(const GyroModel& gyro, std::span<const GyroSample> samples,
+                                      const BatchResult& result) {
+  const std::vector<BatchEpoch>& ep = result.epochs;
+  if (ep.empty()) throw BatchError("batch_at_gyro: the result has no epochs");
+  if (result.cross.size() + 1 != ep.size()) throw BatchError("batch_at_gyro: result.cross must have N - 1 entries");
+  const double rrw = result.bias_model == BiasModel::random_walk ? gyro.rrw : 0.0;
+  std::vector<BatchEpoch> out;
+  auto at_sample = [&](double t) {
+    const auto it = std::lower_bound(samples.begin(), samples.end(), t,
+                                     [](const GyroSample& g, double x) { return g.t < x; });
+    return it != samples.end() && it->t == t;
+  };
+  struct Step {
+    double t_end;
+    Matrix6d Phi, Q;
+    Quaternion q_nominal;  // at t_end
+    bool sample;           // t_end is a sample time stamp
+  };
+  std::vector<Step> steps;
+  for (std::size_t k = 0; k + 1 < ep.size(); ++k) {
+    if (at_sample(ep[k].t)) out.push_back(ep[k]);
+    const double ta = ep[k].t, tb = ep[k + 1].t;
+    const auto first = std::upper_bound(samples.begin(), samples.end(), ta,
+                                        [](double t, const GyroSample& s) { return t < s.t; });
+    const auto last = std::lower_bound(samples.begin(), samples.end(), tb,
+                                       [](const GyroSample& s, double t) { return s.t < t; });
+    if (first == samples.begin() || last == samples.end()) {
+      throw BatchError("batch_at_gyro: the gyro samples do not cover the epochs");
+    }
+    steps.clear();
+    Quaternion q = ep[k].q_I_B;
+    for (auto it = first; it <= last; ++it) {
+      const double start = std::max(std::prev(it)->t, ta);
+      const double end = std::min(it->t, tb);
+      const Eigen::Vector3d omega_hat = rotate(gyro.q_B_G, it->omega_G) - ep[k].bias_B;
+      const ErrorTransition tr = gyro_error_transition(omega_hat, end - start, gyro.arw, rrw);
+      q = (q * Exp(Eigen::Vector3d(omega_hat * (end - start)))).normalized();
+      steps.push_back(Step{end, tr.Phi, tr.Q, q, it->t < tb});
+    }
+    const std::size_t M = steps.size();
+    // Backward products from each boundary to t_{k+1}: Φ₂, Q₂.
+    std::vector<Matrix6d> Phi2(M + 1), Q2(M + 1);
+    Phi2[M].setIdentity();
+    Q2[M].setZero();
+    for (std::size_t j = M; j-- > 0;) {
+      Phi2[j] = Phi2[j + 1] * steps[j].Phi;
+      Q2[j] = Phi2[j + 1] * steps[j].Q * Phi2[j + 1].transpose() + Q2[j + 1];
+    }
+    Vector6d dvec;
+    dvec.head<3>() = boxminus(ep[k + 1].q_I_B, steps.back().q_nominal);
+    dvec.tail<3>() = ep[k + 1].bias_B - ep[k].bias_B;
+    Eigen::Matrix<double, 12, 12> joint;
+    joint << ep[k].P, result.cross[k], result.cross[k].transpose(), ep[k + 1].P;
+    Matrix6d F = Matrix6d::Identity(), QF = Matrix6d::Zero();
+    for (std::size_t j = 0; j + 1 < M; ++j) {  // boundaries 1 … M−1 (interior)
+      F = steps[j].Phi * F;
+      QF = steps[j].Phi * QF * steps[j].Phi.transpose() + steps[j].Q;
+      if (!steps[j].sample) continue;
+      const Matrix6d& P2 = Phi2[j + 1];
+      const Matrix6d S = P2 * QF * P2.transpose() + Q2[j + 1];
+      const Matrix6d K = QF * P2.transpose() * psd_pseudo_inverse(S);
+      Eigen::Matrix<double, 6, 12> AB;
+      AB << (Matrix6d::Identity() - K * P2) * F, K;
+      const Vector6d mean = K * dvec;
+      BatchEpoch e;
+      e.t = steps[j].t_end;
+      e.q_I_B = canonical(boxplus(steps[j].q_nominal, Eigen::Vector3d(mean.head<3>())));
+      e.bias_B = ep[k].bias_B + mean.tail<3>();
+      Matrix6d P = AB * joint * AB.transpose() + QF - K * P2 * QF;
+      e.P = 0.5 * (P + P.transpose());
+      out.push_back(e);
+    }
+  }
+  if (at_sample(ep.back().t)) out.push_back(ep.back());
+  return out;
+}
+
+}  // namespace hamilton::batch

@@ -1,0 +1,48 @@
+// Internal to the batch solver's sources: the prepared (validated, grouped) data of one window
+// and the single-window solve. Not installed; includes no Ceres.
+#pragma once
+
+#include <hamilton/estimation/batch/solver.hpp>
+
+#include <cstddef>
+#include <span>
+#include <vector>
+
+namespace hamilton::batch::detail {
+
+/// One usable star, with its σ resolved (tracker default applied) and its tracker's mounting.
+struct PreparedStar {
+  std::size_t epoch = 0;       // index into PreparedData::t (window-local)
+  std::size_t tracker = 0;
+  std::size_t index = 0;       // index in its exposure
+  Quaternion q_B_S = Quaternion::identity();
+  StarObservation obs;         // obs.sigma > 0
+};
+
+/// The data of one window: epochs in increasing time, stars grouped by epoch.
+struct PreparedData {
+  std::vector<double> t;                       // distinct exposure times [s]
+  std::vector<PreparedStar> stars;             // sorted by epoch
+  std::vector<std::size_t> star_begin;         // stars of epoch k: [star_begin[k], star_begin[k+1])
+};
+
+/// First guesses (one attitude per epoch, one bias per bias block).
+struct InitialGuess {
+  std::vector<Quaternion> q;
+  std::vector<Eigen::Vector3d> b;  // size N (random walk) or 1 (constant)
+};
+
+/// Initialization of one window (solver_init.cpp). `exposures` are the window's exposures in time
+/// order (valid trackers). Never throws for bad data: epochs that cannot be initialized are
+/// propagated with the gyro from their neighbours.
+InitialGuess initialize(const GyroModel& gyro, std::span<const StarTracker> trackers,
+                        std::span<const GyroSample> samples, std::span<const StarExposure* const> exposures,
+                        const PreparedData& data, const BatchOptions& options, double bias_sigma);
+
+/// Solves one window (solver_window.cpp): passes, editing, covariance. result.epochs/cross/edits
+/// and the statistics are filled; timings.assembly/solve/covariance are accumulated.
+void solve_window(const GyroModel& gyro, std::span<const GyroSample> samples, const PreparedData& data,
+                  InitialGuess guess, const BatchOptions& options, double bias_sigma, std::size_t window,
+                  std::size_t windows, BatchResult& result);
+
+}  // namespace hamilton::batch::detail
