@@ -11,6 +11,11 @@ target_link_libraries(bench_residuals PRIVATE hamilton_batch benchmark::benchmar
 if(HAMILTON_BUILD_CLI)
   add_executable(bench_estimate estimate_bench.cpp)
   target_link_libraries(bench_estimate PRIVATE hamilton_app benchmark::benchmark hamilton_warnings)
+  # The accuracy benchmark (scripts/accuracy.sh runs it and writes docs/accuracy.md).
+  find_package(CLI11 CONFIG REQUIRED)
+  find_package(fmt REQUIRED)
+  add_executable(hamilton_accuracy accuracy.cpp)
+  target_link_libraries(hamilton_accuracy PRIVATE hamilton_app CLI11::CLI11 fmt::fmt hamilton_warnings)
 endif()
 add_executable(bench_batch batch_bench.cpp)
 target_include_directories(bench_batch PRIVATE ${PROJECT_SOURCE_DIR}/tests)
