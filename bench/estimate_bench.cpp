@@ -41,7 +41,7 @@ void end_to_end(benchmark::State& state, hamilton::app::Method method) {
   options.method = method;
   std::size_t rows = 0;
   for (auto _ : state) {
-    const hamilton::Dataset data = hamilton::load_dataset(dir);
+    const hamilton::Dataset data = hamilton::load_dataset(dir, hamilton::TruthLoading::skip);
     const hamilton::app::EstimateResult r = hamilton::app::run_estimator(data, options);
     hamilton::app::write_estimate(out, data.info, r, hamilton::app::OutputFormat::csv);
     rows = r.rows.size();
@@ -58,7 +58,7 @@ void BM_FullDayEndToEnd_Smoother(benchmark::State& state) {
 void BM_FullDayParse(benchmark::State& state) {
   const fs::path dir = full_day_dataset();
   for (auto _ : state) {
-    const hamilton::Dataset data = hamilton::load_dataset(dir);
+    const hamilton::Dataset data = hamilton::load_dataset(dir, hamilton::TruthLoading::skip);
     benchmark::DoNotOptimize(data.gyro.data());
   }
 }

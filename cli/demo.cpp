@@ -58,7 +58,7 @@ int run_demo(const DemoOptions& o) {
              o.seed, catalog.size(), sim_seconds, sim.gyro.size(), sim.exposures.size(), stars,
              sim.false_stars.size());
 
-  const Dataset data = load_dataset(data_dir);
+  const Dataset data = load_dataset(data_dir, TruthLoading::skip);
   fs::create_directories(plot_dir);
   std::vector<Row> rows;
   std::vector<fs::path> plots;

@@ -83,7 +83,7 @@ Outcome run_one(const Job& job, const app::EstimateOptions& options, app::Output
   try {
     auto t0 = std::chrono::steady_clock::now();
     progress.update("reading " + o.dataset, -1.0);
-    const Dataset data = load_dataset(job.dataset);
+    const Dataset data = load_dataset(job.dataset, TruthLoading::skip);
     o.read_seconds = seconds_since(t0);
     o.result = app::run_estimator(data, options, [&](std::string_view stage, double f) { progress.update(stage, f); });
     t0 = std::chrono::steady_clock::now();

@@ -112,23 +112,33 @@ bool Reader::read_line() {
   line_text_.clear();
   std::streambuf* sb = in_->rdbuf();
   if (sb == nullptr) return false;
-  using traits = std::char_traits<char>;
+  if (block_.size() != kReadBlock) block_.resize(kReadBlock);
   bool any = false;
   for (;;) {
-    const traits::int_type c = sb->sbumpc();
-    if (traits::eq_int_type(c, traits::eof())) {
-      if (!any) return false;
-      ++line_;
-      fail("truncated last line (no line break at the end of the file)");
+    if (block_pos_ == block_end_) {
+      block_pos_ = 0;
+      block_end_ = static_cast<std::size_t>(std::max<std::streamsize>(sb->sgetn(block_.data(), kReadBlock), 0));
+      if (block_end_ == 0) {
+        if (!any) return false;
+        ++line_;
+        fail("truncated last line (no line break at the end of the file)");
+      }
     }
     any = true;
-    const char ch = traits::to_char_type(c);
-    if (ch == '\n') break;
-    if (line_text_.size() >= kMaxLineLength) {
+    const char* begin = block_.data() + block_pos_;
+    const std::size_t available = block_end_ - block_pos_;
+    const void* nl = std::memchr(begin, '\n', available);
+    const std::size_t take = nl ? static_cast<std::size_t>(static_cast<const char*>(nl) - begin) : available;
+    if (line_text_.size() + take > kMaxLineLength) {
       ++line_;
       fail(fmt::format("line longer than {} bytes", kMaxLineLength));
     }
-    line_text_ += ch;
+    line_text_.append(begin, take);
+    block_pos_ += take;
+    if (nl) {
+      ++block_pos_;  // the '\n'
+      break;
+    }
   }
   ++line_;
   // "\r\n" line ends are tolerated: files edited on Windows are common and unambiguous.

@@ -920,7 +920,7 @@ void TruthWriter::commit() {
 // Whole datasets
 // =============================================================================================
 
-Dataset load_dataset(const std::filesystem::path& dir) {
+Dataset load_dataset(const std::filesystem::path& dir, TruthLoading truth) {
   Dataset d;
   d.info = read_dataset_info(dir);
   {
@@ -933,7 +933,7 @@ Dataset load_dataset(const std::filesystem::path& dir) {
     StarExposure e;
     while (r.next(e)) d.exposures.push_back(e);
   }
-  if (d.info.truth_file) {
+  if (d.info.truth_file && truth == TruthLoading::load) {
     TruthReader r(dir / *d.info.truth_file);
     AttitudeSample s;
     while (r.next(s)) d.truth.push_back(s);

@@ -251,9 +251,9 @@ TEST(Svg, TextIsEscaped) {
   EXPECT_EQ(xml_escape("a<b & \"c\" 'd' >"), "a&lt;b &amp; &quot;c&quot; &apos;d&apos; &gt;");
   EXPECT_EQ(xml_escape(std::string("x\x01y\x7f", 4)), "x?y?");
   EXPECT_EQ(xml_escape("δθ ±3σ 𝛿"), "δθ ±3σ 𝛿");
-  // Each byte of a malformed sequence is one '?': 0xFF; 0xC3 before '('; 0xE2 0x82 before 'b';
+  // Each byte of a malformed sequence is one '?': 0xFF; 0xC3 before 'x'; 0xE2 0x82 before 'b';
   // the surrogate 0xED 0xA0 0x80.
-  EXPECT_EQ(xml_escape("a\xff\xc3(\xe2\x82" "b\xed\xa0\x80"), "a??(??b???");
+  EXPECT_EQ(xml_escape("a\xff\xc3x\xe2\x82" "b\xed\xa0\x80"), "a??x??b???");
   Figure f;
   f.title = "<script>&\"'";
   f.x_label = "t & u [s]";

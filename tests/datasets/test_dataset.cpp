@@ -1068,8 +1068,9 @@ TEST(AtomicFileTest, MissingDirectoryIsASystemError) {
 // =================================================================================================
 
 // Produces a gyro file of `rows` rows on demand, one line at a time, and counts how many lines
-// it has handed out. Nothing is ever materialized, so a reader that buffered ahead would show up
-// as lines handed out long before the samples that contain them are returned.
+// it has handed out. Nothing is ever materialized, so a reader that buffered more than its one
+// read block (csv::kReadBlock bytes) ahead would show up as lines handed out long before the
+// samples that contain them are returned.
 class GeneratedGyro final : public std::streambuf {
  public:
   explicit GeneratedGyro(std::size_t rows) : rows_(rows) {}
@@ -1097,7 +1098,7 @@ class GeneratedGyro final : public std::streambuf {
   std::string line_;
 };
 
-TEST(Streaming, GyroReaderPullsOneLinePerSampleOverTwoMillionRows) {
+TEST(Streaming, GyroReaderReadsAtMostOneBlockAheadOverTwoMillionRows) {
   constexpr std::size_t kRows = 2'000'000;
   GeneratedGyro source(kRows);
   std::istream in(&source);
@@ -1108,7 +1109,7 @@ TEST(Streaming, GyroReaderPullsOneLinePerSampleOverTwoMillionRows) {
   double sum = 0.0;
   while (reader.next(s)) {
     ++n;
-    // Lines handed out so far: the header, n rows, and at most the start of the next one.
+    // Lines handed out so far: the header, n rows, and at most one read block of further lines.
     max_ahead = std::max(max_ahead, source.lines_handed_out() - (n + 1));
     sum += s.omega_G.x();
     if (n == kRows) {
@@ -1116,12 +1117,15 @@ TEST(Streaming, GyroReaderPullsOneLinePerSampleOverTwoMillionRows) {
     }
   }
   EXPECT_EQ(n, kRows);
-  EXPECT_LE(max_ahead, 1u);
+  // The shortest row ("0e-3,0,-1,0.5\n") has 14 bytes, so one block holds at most kReadBlock / 14
+  // lines (+1 partial). A reader that held the file would be ~2e6 lines ahead.
+  EXPECT_LE(max_ahead, csv::kReadBlock / 14 + 1);
+  EXPECT_GT(max_ahead, 0u);
   // Σ (i mod 7) over i < 2e6: 285714 full cycles of 21, plus 0+1 for the last two rows.
   EXPECT_EQ(sum, 285714.0 * 21.0 + 1.0);
 }
 
-TEST(Streaming, StarReaderLooksAheadOneRowOnly) {
+TEST(Streaming, StarReaderLooksAheadAtMostOneBlock) {
   // 200000 exposures of 3 stars each, generated on demand.
   class GeneratedStars final : public std::streambuf {
    public:
@@ -1150,8 +1154,9 @@ TEST(Streaming, StarReaderLooksAheadOneRowOnly) {
     ++n;
     ASSERT_EQ(e.stars.size(), 3u);
     ASSERT_EQ(e.t, static_cast<double>(n - 1));
-    // Header + 3n rows of the exposures returned + the one row of look-ahead (+ its first byte).
-    ASSERT_LE(source.lines, 1 + 3 * n + 2);
+    // Header + 3n rows of the exposures returned + the look-ahead row + at most one read block
+    // (rows have ≥ 21 bytes: "0,st1,0,0,1,1,0,0\n" is 18, later times are longer).
+    ASSERT_LE(source.lines, 1 + 3 * n + 2 + csv::kReadBlock / 18 + 1);
   }
   EXPECT_EQ(n, 200000u);
 }

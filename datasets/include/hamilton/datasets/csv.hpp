@@ -18,7 +18,8 @@
 //     no hexadecimal, no "nan"/"inf" and no values that overflow a double.
 //   * A line is at most kMaxLineLength bytes, so a reader's memory is bounded whatever the input.
 //
-// Readers stream: a Reader holds one line at a time, so memory does not grow with the file length.
+// Readers stream: a Reader holds one line and one read block (kReadBlock) at a time, so memory
+// does not grow with the file length.
 // Writers format numbers with the shortest decimal form that reads back to the same double
 // (bit for bit, -0.0 included).
 #pragma once
@@ -36,6 +37,9 @@ namespace hamilton::csv {
 
 /// Longest line a reader accepts, in bytes, without its line break.
 inline constexpr std::size_t kMaxLineLength = 64 * 1024;
+/// Bytes a reader takes from its stream at a time: it never holds more than this much input
+/// ahead of the record it returns (plus that record's line).
+inline constexpr std::size_t kReadBlock = 256 * 1024;
 
 /// What the header of a file must look like.
 struct HeaderSpec {
@@ -131,6 +135,11 @@ class Reader {
   std::vector<std::string> columns_;
   std::vector<bool> may_be_empty_;
   std::string line_text_;
+  // Block buffer over the stream: lines are found with memchr instead of a virtual call per byte.
+  // Bounded (kReadBlock bytes), so memory still does not grow with the file.
+  std::vector<char> block_;
+  std::size_t block_pos_ = 0;
+  std::size_t block_end_ = 0;
   std::vector<std::size_t> field_begin_;  // offsets into line_text_; one past the end at back()
 };
 

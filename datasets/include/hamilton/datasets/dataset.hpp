@@ -246,8 +246,13 @@ struct Dataset {
   std::vector<AttitudeSample> truth;  ///< empty when info.truth_file is not set
 };
 
-/// Reads dataset.json and every file it references.
-Dataset load_dataset(const std::filesystem::path& dir);
+/// What load_dataset reads besides dataset.json, the gyro and the stars.
+enum class TruthLoading { load, skip };
+
+/// Reads dataset.json and every file it references; with TruthLoading::skip the truth file is not
+/// read (an estimator does not need it, and it is usually the largest file), and `truth` stays
+/// empty.
+Dataset load_dataset(const std::filesystem::path& dir, TruthLoading truth = TruthLoading::load);
 
 /// Writes a complete dataset into `dir` (created if missing): every data file and dataset.json.
 /// All files are written to temporaries first and published only when all of them are complete,
