@@ -61,6 +61,9 @@ add_library(hamilton_hamilton INTERFACE)
 add_library(hamilton::hamilton ALIAS hamilton_hamilton)
 set_target_properties(hamilton_hamilton PROPERTIES EXPORT_NAME hamilton)
 target_link_libraries(hamilton_hamilton INTERFACE hamilton::core hamilton::estimation hamilton::datasets)
+if(TARGET hamilton_batch)
+  target_link_libraries(hamilton_hamilton INTERFACE hamilton::batch)
+endif()
 
 if(HAMILTON_BUILD_CLI)
   add_subdirectory(cli)
@@ -78,7 +81,11 @@ if(HAMILTON_FUZZ)
 endif()
 
 # ---- install / export: find_package(hamilton CONFIG REQUIRED) ----
-install(TARGETS hamilton_core hamilton_estimation hamilton_datasets hamilton_hamilton
+set(hamilton_installed_libs hamilton_core hamilton_estimation hamilton_datasets hamilton_hamilton)
+if(TARGET hamilton_batch)
+  list(APPEND hamilton_installed_libs hamilton_batch)
+endif()
+install(TARGETS ${hamilton_installed_libs}
         EXPORT hamiltonTargets
         ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
         LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}

@@ -12,9 +12,8 @@ target_include_directories(hamilton_estimation PUBLIC
   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_link_libraries(hamilton_estimation PUBLIC hamilton::core PRIVATE $<BUILD_INTERFACE:hamilton_warnings>)
 
-# The Ceres batch solver's building blocks (in progress). Kept in their own internal library so
-# that only the batch solver, its tests and benchmarks compile and link against Ceres; it joins
-# hamilton::estimation when the solver is complete.
+# The Ceres batch solver (hamilton::batch): its own library so that only it, its tests and its
+# benchmarks compile against Ceres, and so that the fuzz stage (which needs no Ceres) can skip it.
 if(NOT HAMILTON_FUZZ)
 find_package(Ceres 2.1 REQUIRED)
 add_library(hamilton_batch STATIC
@@ -25,6 +24,8 @@ add_library(hamilton_batch STATIC
   src/batch/solver.cpp
   src/batch/solver_window.cpp
 )
-set_target_properties(hamilton_batch PROPERTIES POSITION_INDEPENDENT_CODE ON)
-target_link_libraries(hamilton_batch PUBLIC hamilton_estimation Ceres::ceres PRIVATE hamilton_warnings)
+add_library(hamilton::batch ALIAS hamilton_batch)
+set_target_properties(hamilton_batch PROPERTIES EXPORT_NAME batch OUTPUT_NAME hamilton_batch
+                      POSITION_INDEPENDENT_CODE ON)
+target_link_libraries(hamilton_batch PUBLIC hamilton_estimation Ceres::ceres PRIVATE $<BUILD_INTERFACE:hamilton_warnings>)
 endif()

@@ -713,7 +713,9 @@ void Mekf::process_group(const std::vector<Pending>& group) {
       MeasurementRecord& rec = records[s.record];
       const StarResidual r = star_residual(q, params_.trackers[s.tracker].q_B_S, s.obs);
       const double var = s.obs.sigma * s.obs.sigma;
-      const Eigen::Matrix2d S = r.H * P.topLeftCorner<3, 3>() * r.H.transpose() + var * Eigen::Matrix2d::Identity();
+      // H₆ = [H 0] (stars do not see the bias), so P H₆ᵀ needs only the attitude columns of P.
+      const Eigen::Matrix<double, 6, 2> PHt = P.leftCols<3>() * r.H.transpose();
+      const Eigen::Matrix2d S = r.H * PHt.topRows<3>() + var * Eigen::Matrix2d::Identity();
       const Eigen::Matrix2d S_inv = S.inverse();
       const double nis = r.y.dot(S_inv * r.y);
       rec.residual.head<2>() = r.y;
@@ -723,12 +725,13 @@ void Mekf::process_group(const std::vector<Pending>& group) {
         rec.verdict = Verdict::rejected_star_gate;
         continue;
       }
-      Eigen::Matrix<double, 2, 6> H6 = Eigen::Matrix<double, 2, 6>::Zero();
-      H6.leftCols<3>() = r.H;
-      const Eigen::Matrix<double, 6, 2> K = P * H6.transpose() * S_inv;
+      const Eigen::Matrix<double, 6, 2> K = PHt * S_inv;
       const Vector6d dx = K * r.y;
-      const Matrix6d IKH = Matrix6d::Identity() - K * H6;
-      P = IKH * P * IKH.transpose() + var * K * K.transpose();
+      // Joseph form L P Lᵀ + σ² K Kᵀ, L = I − K H₆, as two rank-2 corrections instead of dense
+      // 6×6 products: L P = P − K (P H₆ᵀ)ᵀ (P symmetric), then (L P) Lᵀ = L P − (L P H₆ᵀ) Kᵀ.
+      const Matrix6d LP = P - K * PHt.transpose();
+      const Eigen::Matrix<double, 6, 2> LPHt = LP.leftCols<3>() * r.H.transpose();
+      P = LP - LPHt * K.transpose() + var * K * K.transpose();
       symmetrize(P);
       // Reset: the correction moves into the nominal state, so the next star is linearized at
       // the improved attitude.

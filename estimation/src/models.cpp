@@ -8,41 +8,58 @@
 namespace hamilton {
 
 ErrorTransition gyro_error_transition(const Eigen::Vector3d& omega_hat_B, double dt, double arw, double rrw) {
-  const Eigen::Vector3d phi = omega_hat_B * dt;
+  // This runs once per gyro sample in the MEKF, so every coefficient comes from one angle and at
+  // most one sincos. With u = |ω̂|Δt, W = [ω̂]× and [φ]× = Δt W:
+  //   Exp(φ)ᵀ as a matrix = I − s [φ]× + a [φ]×²,  J_r(φ) = I − a [φ]× + b [φ]×²,
+  //   s = sin u/u,  a = (1 − cos u)/u²,  b = (u − sin u)/u³,
+  //   c1 = (u − sin u)/|ω̂|³ = b Δt³,  c2 = (u²/2 − 1 + cos u)/|ω̂|⁴,  k = (u³/3 − 2u + 2 sin u)/|ω̂|⁵.
+  // Their Taylor series in u avoid the catastrophic cancellation of the closed forms at small u
+  // (the first omitted terms are below 1e-17 relative there); above, the half-angle forms
+  // 1 − cos u = 2 sin²(u/2) keep a and c2 free of the cancellation in 1 − cos u.
   const Eigen::Matrix3d W = skew(omega_hat_B);
-  const Eigen::Matrix3d W2 = W * W;
+  const double w2 = omega_hat_B.squaredNorm();
+  // [ω̂]×² = ω̂ω̂ᵀ − |ω̂|² I: a quarter of the multiplications of W·W.
+  Eigen::Matrix3d W2 = omega_hat_B * omega_hat_B.transpose();
+  W2.diagonal().array() -= w2;
+  const double dt2 = dt * dt, dt3 = dt2 * dt;
+  const double u2 = w2 * dt2;
+  double s, a, b, c2, k;
+  if (u2 < 1e-4) {
+    const double u4 = u2 * u2;
+    s = 1.0 - u2 / 6 + u4 / 120 - u4 * u2 / 5040;
+    a = 0.5 - u2 / 24 + u4 / 720 - u4 * u2 / 40320;
+    b = 1.0 / 6 - u2 / 120 + u4 / 5040 - u4 * u2 / 362880;
+    c2 = dt3 * dt * (1.0 / 24 - u2 / 720 + u4 / 40320);
+    k = dt3 * dt2 * (1.0 / 60 - u2 / 2520 + u4 / 181440);
+  } else {
+    const double w = std::sqrt(w2);
+    const double u = w * dt;
+    const double sh = std::sin(0.5 * u), ch = std::cos(0.5 * u);
+    const double sin_u = 2.0 * sh * ch;
+    s = sin_u / u;
+    a = 2.0 * sh * sh / u2;
+    b = (u - sin_u) / (u2 * u);
+    c2 = (0.5 * u2 - 2.0 * sh * sh) / (w2 * w2);
+    k = (u2 * u / 3 - 2 * u + 2 * sin_u) / (w2 * w2 * w);
+  }
+  const double c1 = b * dt3;
   const Eigen::Matrix3d I = Eigen::Matrix3d::Identity();
 
   ErrorTransition out;
   out.Phi.setIdentity();
-  out.Phi.topLeftCorner<3, 3>() = to_rotation_matrix(Exp(phi)).transpose();
-  out.Phi.topRightCorner<3, 3>() = -dt * right_jacobian(phi);
+  out.Phi.topLeftCorner<3, 3>() = I - (s * dt) * W + (a * dt2) * W2;
+  out.Phi.topRightCorner<3, 3>() = -dt * (I - (a * dt) * W + (b * dt2) * W2);
 
-  // Coefficients of the closed-form integrals, with u = |ω̂|Δt:
-  //   c1 = (u − sin u)/|ω̂|³,  c2 = (u²/2 − 1 + cos u)/|ω̂|⁴,  k = (u³/3 − 2u + 2 sin u)/|ω̂|⁵.
-  // Their Taylor series in u avoid the catastrophic cancellation of the closed forms at small u.
-  const double w2 = omega_hat_B.squaredNorm();
-  const double u2 = w2 * dt * dt;
-  double c1, c2, k;
-  if (u2 < 1e-4) {
-    const double dt2 = dt * dt, dt3 = dt2 * dt;
-    c1 = dt3 * (1.0 / 6 - u2 / 120 + u2 * u2 / 5040);
-    c2 = dt3 * dt * (1.0 / 24 - u2 / 720 + u2 * u2 / 40320);
-    k = dt3 * dt2 * (1.0 / 60 - u2 / 2520 + u2 * u2 / 181440);
-  } else {
-    const double w = std::sqrt(w2);
-    const double u = w * dt;
-    c1 = (u - std::sin(u)) / (w2 * w);
-    c2 = (0.5 * u * u - 1 + std::cos(u)) / (w2 * w2);
-    k = (u * u * u / 3 - 2 * u + 2 * std::sin(u)) / (w2 * w2 * w);
-  }
+  // Q_11 = σ_v² Δt I + σ_u² (Δt³/3 I + k W²),  Q_12 = −σ_u² (Δt²/2 I − c1 W + c2 W²),  Q_22 = σ_u² Δt I.
   const double sv2 = arw * arw, su2 = rrw * rrw;
-  const Eigen::Matrix3d Q11 = sv2 * dt * I + su2 * (dt * dt * dt / 3 * I + k * W2);
-  const Eigen::Matrix3d Q12 = -su2 * (0.5 * dt * dt * I - c1 * W + c2 * W2);
+  Eigen::Matrix3d Q11 = (su2 * k) * W2;
+  Q11.diagonal().array() += sv2 * dt + su2 * dt3 / 3;
+  Eigen::Matrix3d Q12 = (su2 * c1) * W - (su2 * c2) * W2;
+  Q12.diagonal().array() -= su2 * 0.5 * dt2;
   out.Q.topLeftCorner<3, 3>() = Q11;
   out.Q.topRightCorner<3, 3>() = Q12;
   out.Q.bottomLeftCorner<3, 3>() = Q12.transpose();
-  out.Q.bottomRightCorner<3, 3>() = su2 * dt * I;
+  out.Q.bottomRightCorner<3, 3>() = (su2 * dt) * I;
   return out;
 }
 

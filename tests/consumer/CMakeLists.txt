@@ -9,3 +9,7 @@ add_test(NAME package.installed_consumer
                  -DSANITIZE=${HAMILTON_SANITIZE}
                  -P ${CMAKE_CURRENT_SOURCE_DIR}/run_consumer.cmake)
 set_tests_properties(package.installed_consumer PROPERTIES TIMEOUT 600)
+add_test(NAME package.readme_example_is_compiled
+         COMMAND ${CMAKE_COMMAND} -DREADME=${PROJECT_SOURCE_DIR}/README.md
+                 -DEXAMPLE=${CMAKE_CURRENT_SOURCE_DIR}/project/estimate_example.cpp
+                 -P ${CMAKE_CURRENT_SOURCE_DIR}/readme_example.cmake)

@@ -9,7 +9,7 @@
 //   * error state x = [δθ; δb] ∈ ℝ⁶ with q_true = q̂ ⊗ Exp(δθ) (body frame, full angle [rad]) and
 //     b_true = b̂ + δb [rad/s]; P = E[x xᵀ] (6×6, [rad², rad²/s, rad²/s²] blocks).
 //
-// Processing (details and the reasons in docs/mekf.md):
+// Processing (details and the reasons in docs/estimators.md):
 //   * propagation per gyro sample: each sample's mean rate applies over its own interval
 //     (t_previous, t]; the first sample only starts the clock. With samples_per_step = 1 the
 //     attitude takes the exact step q ⊗ Exp(ω̂ Δt) (exact for the piecewise-constant rate that

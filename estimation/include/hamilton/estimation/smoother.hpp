@@ -3,7 +3,7 @@
 // Error state as in the MEKF (mekf.hpp): x = [δθ; δb], q_true = q̂ ⊗ Exp(δθ) (body frame, full
 // angle), b_true = b̂ + δb. After every update the MEKF resets its error state into (q̂, b̂), so
 // the error states of two epochs are defined about different nominal states. The backward pass
-// therefore works with tangent vectors between nominal states (derivation in docs/mekf.md):
+// therefore works with tangent vectors between nominal states (derivation in docs/estimators.md):
 //
 //   d_{k+1} = [q^s_{k+1} ⊟ q̂_{k+1|k};  b^s_{k+1} − b̂_{k+1|k}]       (smoothed − predicted)
 //   C_k     = P_{k|k} Φ_kᵀ P_{k+1|k}⁻¹
