@@ -32,6 +32,8 @@ struct EstimateCliOptions {
   std::string loss = "huber";
   double loss_scale = 3.0;
   double edit_sigma = 4.0;
+  double window = 21600.0;
+  double overlap = 600.0;
   bool no_gating = false;
   bool quiet = false;
   bool json = false;
@@ -150,6 +152,8 @@ int run_estimate(const EstimateCliOptions& c) {
   options.loss = c.loss == "none" ? app::Loss::none : c.loss == "cauchy" ? app::Loss::cauchy : app::Loss::huber;
   options.loss_scale = c.loss_scale;
   options.edit_sigma = c.edit_sigma;
+  options.window_seconds = c.window;
+  options.window_overlap_seconds = c.overlap;
   options.collect_residuals = !c.residuals.empty();
 
   Progress progress(!c.quiet && !c.json);
@@ -238,6 +242,12 @@ void add_estimate(CLI::App& app, Registry& registry) {
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
   sub->add_option("--edit-sigma", o->edit_sigma, "Batch: sigma-editing threshold k (0 = off)")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
+  sub->add_option("--window", o->window, "Batch: window length [s] for longer data (0 = one window)")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
+  sub->add_option("--overlap", o->overlap, "Batch: overlap of consecutive windows [s]")
       ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
   sub->add_flag("--quiet", o->quiet, "No progress and no summary (errors are still printed)");

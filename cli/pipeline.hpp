@@ -44,6 +44,11 @@ struct EstimateOptions {
   double loss_scale = 3.0;
   /// Batch: σ-editing threshold k (reject |r|/σ beyond k·RMS and re-solve); 0 disables.
   double edit_sigma = 4.0;
+  /// Batch: window length and overlap [s] (batch::BatchOptions). Data longer than one window are
+  /// solved in overlapping windows with blended joins (docs/batch.md); 0 = always one window.
+  /// The default 6 h keeps a full day at ~350 MB and is faster than one 24 h window.
+  double window_seconds = 21600.0;
+  double window_overlap_seconds = 600.0;
   /// Collect every star measurement's residual and verdict (for --residuals and the plots).
   bool collect_residuals = false;
 };

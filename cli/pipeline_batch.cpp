@@ -9,6 +9,7 @@
 
 #include <algorithm>
 #include <map>
+#include <set>
 #include <tuple>
 
 namespace hamilton::app {
@@ -94,6 +95,10 @@ EstimateResult run_batch(const Dataset& data, const EstimateOptions& options, co
   o.loss = to_batch(options.loss);
   o.loss_scale = options.loss_scale;
   o.edit_sigma = options.edit_sigma;
+  // One window when the data fit in one (windows only pay off, and only differ, for longer data).
+  const double span = data.exposures.empty() ? 0.0 : data.exposures.back().t - data.exposures.front().t;
+  o.window_seconds = span > options.window_seconds ? options.window_seconds : 0.0;
+  o.window_overlap_seconds = options.window_overlap_seconds;
   if (progress) {
     o.progress = [&progress](const batch::BatchProgress& p) {
       // The solve has no known length: report the iteration in the stage name.
@@ -117,12 +122,17 @@ EstimateResult run_batch(const Dataset& data, const EstimateOptions& options, co
     result.rows.reserve(at_gyro.size());
     for (const batch::BatchEpoch& e : at_gyro) result.rows.push_back(to_row(e));
   }
-  result.stars_used = r.stars_used;
-  result.stars_rejected = r.edits.size();
+  // Counted on the data, not summed over windows (their overlaps would count stars twice).
+  std::set<std::tuple<double, std::size_t, std::size_t>> edited;
+  for (const batch::EditRecord& e : r.edits) edited.insert({e.t, e.tracker, e.index});
+  std::size_t total = 0;
+  for (const StarExposure& e : data.exposures) total += e.stars.size();
+  result.stars_rejected = edited.size();
+  result.stars_used = total - std::min(total, edited.size());
   if (options.collect_residuals) collect_residuals(data, r, result);
   result.solver_summary = fmt::format(
       "{} epochs, {} stars used, {} edited; {} LM iterations in {} passes, {} window{}, star RMS {:.3f}{}", r.epochs.size(),
-      r.stars_used, r.edits.size(), r.iterations, r.passes, r.windows, r.windows == 1 ? "" : "s", r.star_rms,
+      result.stars_used, result.stars_rejected, r.iterations, r.passes, r.windows, r.windows == 1 ? "" : "s", r.star_rms,
       r.converged ? "" : fmt::format(" (NOT CONVERGED: {})", r.termination));
   return result;
 }

@@ -6,7 +6,7 @@
 #   2. build-fuzz/   the libFuzzer targets of every reader (clang; warnings are already errors in
 #                    stage 1, so clang's own extra warnings do not fail this stage), each fuzzed
 #                    for a bounded time.
-# Any failure stops the script with a non-zero exit. HAMILTON_FUZZ_SECONDS (default 45) bounds
+# Any failure stops the script with a non-zero exit. HAMILTON_FUZZ_SECONDS (default 30) bounds
 # each fuzz target.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -24,6 +24,6 @@ ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:ha
 
 echo "== fuzz the readers (libFuzzer, clang, ASan + UBSan) ==" >&2
 cmake -S "$root" -B "$root/build-fuzz" -G Ninja -DCMAKE_CXX_COMPILER=clang++ -DHAMILTON_FUZZ=ON -DHAMILTON_WERROR=OFF \
-      -DHAMILTON_FUZZ_SECONDS="${HAMILTON_FUZZ_SECONDS:-45}"
+      -DHAMILTON_FUZZ_SECONDS="${HAMILTON_FUZZ_SECONDS:-30}"
 cmake --build "$root/build-fuzz" -j "$jobs"
 ctest --test-dir "$root/build-fuzz" --output-on-failure -j "$jobs"

@@ -17,6 +17,7 @@
 #include <fstream>
 #include <set>
 #include <sstream>
+#include <vector>
 #include <string>
 #include <sys/wait.h>
 
@@ -119,6 +120,65 @@ TEST_F(EstimateCli, MekfAndSmootherAreConsistentWithTruthAndTheSmootherIsMoreAcc
   EXPECT_LT(s.rms_angle_arcsec, f.rms_angle_arcsec);
   ASSERT_TRUE(f.rms_bias_error_deg_per_h && s.rms_bias_error_deg_per_h);
   EXPECT_LT(*s.rms_bias_error_deg_per_h, *f.rms_bias_error_deg_per_h);
+}
+
+TEST_F(EstimateCli, BatchAgreesWithTheSmootherAndIsConsistent) {
+  TempDir tmp("batch");
+  ASSERT_EQ(hamilton("estimate " + q(data_) + " --quiet --method smoother --out " + q(tmp.path / "rts.csv")).code, 0);
+  const CliRun b = hamilton("estimate " + q(data_) + " --method batch --out " + q(tmp.path / "batch.csv"));
+  ASSERT_EQ(b.code, 0) << b.output;
+  const EvaluationSummary s = evaluate_estimate(data_ / "truth.csv", tmp.path / "rts.csv");
+  const EvaluationSummary e = evaluate_estimate(data_ / "truth.csv", tmp.path / "batch.csv");
+  // Two independent fixed-interval methods on the same near-linear problem (docs/batch.md).
+  EXPECT_NEAR(e.rms_angle_arcsec, s.rms_angle_arcsec, 0.05 * s.rms_angle_arcsec);
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_NEAR(e.mean_sigma_axis_arcsec[i], s.mean_sigma_axis_arcsec[i], 0.02 * s.mean_sigma_axis_arcsec[i]) << i;
+    EXPECT_GT(e.inside_3sigma_fraction[i], 0.95) << i;
+  }
+}
+
+// The edit report (batch) and the rejection log (MEKF) name the simulator's false stars.
+TEST_F(EstimateCli, FalseStarsAreNamedInTheResidualLog) {
+  TempDir tmp("false");
+  const fs::path data = tmp.path / "fs";
+  ASSERT_EQ(hamilton("simulate false-stars --seed 5 --out " + q(data)).code, 0);
+  std::set<std::string> truly_false;  // "t,tracker,index"
+  {
+    std::ifstream in(data / "false_stars.csv");
+    std::string line;
+    std::getline(in, line);
+    while (std::getline(in, line)) truly_false.insert(line.substr(0, line.rfind(',')));
+  }
+  ASSERT_GT(truly_false.size(), 100u);
+  for (const char* method : {"mekf", "batch"}) {
+    const fs::path res = tmp.path / (std::string(method) + "-res.csv");
+    const CliRun r = hamilton(std::string("estimate ") + q(data) + " --quiet --method " + method + " --out " +
+                              q(tmp.path / "e.csv") + " --residuals " + q(res));
+    ASSERT_EQ(r.code, 0) << r.output;
+    std::ifstream in(res);
+    std::string line;
+    std::getline(in, line);
+    std::size_t rows = 0, hits = 0, alarms = 0;
+    while (std::getline(in, line)) {
+      ++rows;
+      // t,tracker,index,star_id,res_x,res_y,sigma,nis,rejected,verdict
+      std::vector<std::string> f;
+      std::stringstream ss(line);
+      for (std::string x; std::getline(ss, x, ',');) f.push_back(x);
+      ASSERT_EQ(f.size(), 10u) << line;
+      if (f[8] != "1") continue;
+      // The log writes t with the shortest round-trip form, as the simulator does.
+      if (truly_false.count(f[0] + "," + f[1] + "," + f[2])) {
+        ++hits;
+      } else {
+        ++alarms;
+      }
+    }
+    const double recall = static_cast<double>(hits) / static_cast<double>(truly_false.size());
+    const double false_alarm = static_cast<double>(alarms) / static_cast<double>(rows - truly_false.size());
+    EXPECT_GE(recall, 0.95) << method;
+    EXPECT_LE(false_alarm, 0.01) << method;
+  }
 }
 
 TEST_F(EstimateCli, AtGyroGivesOneRowPerGyroSampleAfterInitialization) {

@@ -35,11 +35,6 @@
 
 #include "testing/random.hpp"
 
-// GCC 12 at -O3 reports a false -Wrestrict inside std::string's operator+ once the simulator's
-// `"S" + std::to_string(i)` is inlined here (GCC bug 105329); the code is correct.
-#if defined(__GNUC__) && !defined(__clang__)
-#pragma GCC diagnostic ignored "-Wrestrict"
-#endif
 #include "testing/mekf_simulation.hpp"
 
 namespace hamilton::batch {

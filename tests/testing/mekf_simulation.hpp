@@ -114,7 +114,7 @@ inline SimData simulate(const SimConfig& cfg, unsigned seed) {
         const double sg = cfg.trackers[j].sigma;
         o.b_S = (b_true_S + sg * (n01(gen) * e1 + n01(gen) * e2)).normalized();
         o.sigma = 0.0;  // use the tracker default
-        o.star_id = "S" + std::to_string(i);
+        o.star_id = std::to_string(i).insert(0, 1, 'S');  // not "S" + …: g++ 12 -O3 false -Wrestrict (PR 105329)
         e.stars.push_back(o);
       }
       d.exposures.push_back(e);
@@ -131,7 +131,7 @@ inline MekfParameters params_for(const SimConfig& cfg, double bias_sigma) {
   p.gyro.rrw = cfg.rrw;
   p.gyro.bias_sigma = bias_sigma;
   for (std::size_t j = 0; j < cfg.trackers.size(); ++j) {
-    p.trackers.push_back(StarTracker{"T" + std::to_string(j), cfg.trackers[j].q_B_S, cfg.trackers[j].sigma});
+    p.trackers.push_back(StarTracker{std::to_string(j).insert(0, 1, 'T'), cfg.trackers[j].q_B_S, cfg.trackers[j].sigma});
   }
   return p;
 }

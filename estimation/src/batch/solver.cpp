@@ -276,29 +276,19 @@ InitialGuess initialize(const GyroModel& gyro, std::span<const StarTracker> trac
     }
   }
 
-  // Bias: nearest known value, else the prior mean (zero).
+  // Bias: the last known value before each epoch (the first known one before it), else the prior
+  // mean (zero).
   InitialGuess out;
   std::vector<Eigen::Vector3d> bias(N, Eigen::Vector3d::Zero());
   {
-    std::optional<Eigen::Vector3d> last;
-    for (std::size_t k = 0; k < N; ++k) {
-      if (b[k]) last = b[k];
-      if (last) bias[k] = *last;
-    }
-    std::optional<Eigen::Vector3d> next;
-    for (std::size_t k = N; k-- > 0;) {
-      if (b[k]) next = b[k];
-      if (!b[k] && next && !last) bias[k] = *next;
-    }
-    // Epochs before the first known bias take that first value.
-    std::size_t first_known = N;
-    for (std::size_t k = 0; k < N; ++k) {
-      if (b[k]) {
-        first_known = k;
-        break;
+    const auto first_known = std::find_if(b.begin(), b.end(), [](const auto& x) { return x.has_value(); });
+    if (first_known != b.end()) {
+      Eigen::Vector3d last = **first_known;
+      for (std::size_t k = 0; k < N; ++k) {
+        if (b[k]) last = *b[k];
+        bias[k] = last;
       }
     }
-    for (std::size_t k = 0; k < first_known && first_known < N; ++k) bias[k] = *b[first_known];
   }
 
   // Attitudes missing: chained by the gyro from the nearest epoch that has one.

@@ -23,6 +23,7 @@
 #include <hamilton/core/quaternion.hpp>
 #include <hamilton/datasets/catalog.hpp>
 #include <hamilton/datasets/dataset.hpp>
+#include <hamilton/datasets/earth_frames.hpp>
 #include <hamilton/estimation/measurements.hpp>
 
 #include <Eigen/Core>
@@ -196,10 +197,7 @@ std::string format_scenario(const Scenario& scenario);
 
 /// The epoch as a two-part Julian date in TT (ERFA: eraDtf2d, eraUtctai, eraTaitt).
 /// Throws std::invalid_argument for a string not of the form above or an invalid date.
-struct JulianDate {
-  double jd1 = 0.0;  ///< e.g. 2451545.0
-  double jd2 = 0.0;  ///< fraction; jd = jd1 + jd2
-};
+/// (JulianDate is the one of earth_frames.hpp.)
 JulianDate epoch_tt(const std::string& utc);
 
 /// Unit vector from the Earth's centre to the Sun in ICRF at `jd` (TT, taken as TDB), from ERFA's

@@ -179,8 +179,9 @@ struct BatchResult {
   /// One estimate per distinct exposure time, in time order.
   std::vector<BatchEpoch> epochs;
   /// cross[k] = Cov([δθ_k; δb_k], [δθ_{k+1}; δb_{k+1}]) (6×6), k = 0 … N−2: the joint
-  /// (block-tridiagonal) posterior used by batch_at_gyro. Within a window; across a join the
-  /// blended estimate has no exact joint covariance and the entry is that of the later window.
+  /// (block-tridiagonal) posterior used by batch_at_gyro. With windows, inside an overlap it is the
+  /// same weighted mean of the windows' entries as the estimates (an approximation: the exact joint
+  /// across windows is not formed); zero if no window holds both epochs.
   std::vector<Matrix6d> cross;
   /// Every star left out of the final solution (σ-edited or invalid), in time order.
   std::vector<EditRecord> edits;

@@ -1,0 +1,47 @@
+// libFuzzer target: arbitrary bytes as a UTC time string, given to the three parsers that read one
+// (hamilton::Instant::from_utc_iso for pointing, ccsds::parse_time for AEM, epoch_tt for the
+// simulator's scenario epoch). Each must reject bad text with its documented exception and
+// nothing else; and where two of them accept the same text they must agree on the instant (TT)
+// to 10 µs — the parsers were written separately, so this is a differential test.
+#include <hamilton/datasets/aem.hpp>
+#include <hamilton/datasets/earth_frames.hpp>
+#include <hamilton/datasets/simulate.hpp>
+
+#include <cmath>
+#include <cstddef>
+#include <cstdint>
+#include <optional>
+#include <stdexcept>
+#include <string>
+#include <string_view>
+
+namespace {
+// TT as two-part Julian date → seconds relative to a common reference, keeping the precision of
+// the split.
+double seconds_apart(const hamilton::JulianDate& a, const hamilton::JulianDate& b) {
+  return ((a.jd1 - b.jd1) + (a.jd2 - b.jd2)) * 86400.0;
+}
+}  // namespace
+
+extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
+  const std::string text(reinterpret_cast<const char*>(data), size);
+  std::optional<hamilton::JulianDate> iso, ccsds, sim;
+  try {
+    iso = hamilton::Instant::from_utc_iso(text).tt();
+  } catch (const hamilton::TimeError&) {
+  }
+  try {
+    const hamilton::ccsds::TaiTime t = hamilton::ccsds::parse_time(text, "UTC");
+    ccsds = hamilton::JulianDate{t.jd1, t.jd2 + 32.184 / 86400.0};
+  } catch (const std::invalid_argument&) {
+  }
+  try {
+    sim = hamilton::epoch_tt(text);
+  } catch (const std::invalid_argument&) {
+  }
+  const double tolerance = 1e-5;  // [s]
+  if (iso && ccsds && !(std::abs(seconds_apart(*iso, *ccsds)) <= tolerance)) __builtin_trap();
+  if (iso && sim && !(std::abs(seconds_apart(*iso, *sim)) <= tolerance)) __builtin_trap();
+  if (ccsds && sim && !(std::abs(seconds_apart(*ccsds, *sim)) <= tolerance)) __builtin_trap();
+  return 0;
+}
