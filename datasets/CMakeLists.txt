@@ -8,6 +8,7 @@ add_library(hamilton_datasets STATIC
   src/csv.cpp
   src/atomic_file.cpp
   src/dataset.cpp
+  src/json_lines.cpp
   src/catalog.cpp
   src/earth_frames.cpp
   src/aem.cpp

@@ -4,6 +4,8 @@
 #include <hamilton/datasets/error.hpp>
 #include <hamilton/datasets/simulate.hpp>
 
+#include "json_lines.hpp"
+
 #include "simulate_internal.hpp"
 
 #include <Eigen/Eigenvalues>
@@ -337,123 +339,9 @@ Scenario builtin_scenario(std::string_view name) {
 
 namespace {
 
-// nlohmann's DOM keeps no source positions, so the document is built through the SAX interface
-// from an iterator that counts lines; every value's line is recorded under its JSON pointer.
-// (dataset.json's reader in dataset.cpp does the same; see the report on sharing it.)
-struct LineCounter {
-  std::size_t line = 1;
-  std::size_t token_line = 1;
-};
-
-class CountingIterator {
- public:
-  using iterator_category = std::input_iterator_tag;
-  using value_type = char;
-  using difference_type = std::ptrdiff_t;
-  using pointer = const char*;
-  using reference = const char&;
-
-  CountingIterator(const char* p, LineCounter* c) : p_(p), c_(c) {}
-  reference operator*() const { return *p_; }
-  CountingIterator& operator++() {
-    if (*p_ == '\n') {
-      ++c_->line;
-    } else if (*p_ != ' ' && *p_ != '\t' && *p_ != '\r') {
-      c_->token_line = c_->line;
-    }
-    ++p_;
-    return *this;
-  }
-  CountingIterator operator++(int) {
-    CountingIterator old = *this;
-    ++*this;
-    return old;
-  }
-  friend bool operator==(const CountingIterator& a, const CountingIterator& b) { return a.p_ == b.p_; }
-
- private:
-  const char* p_;
-  LineCounter* c_;
-};
-
-class Builder final : public nlohmann::json_sax<json> {
- public:
-  explicit Builder(const LineCounter* c) : c_(c) {}
-  bool null() override { return put(json(nullptr), false); }
-  bool boolean(bool v) override { return put(json(v), false); }
-  bool number_integer(number_integer_t v) override { return put(json(v), false); }
-  bool number_unsigned(number_unsigned_t v) override { return put(json(v), false); }
-  bool number_float(number_float_t v, const string_t&) override { return put(json(v), false); }
-  bool string(string_t& v) override { return put(json(std::move(v)), false); }
-  bool binary(binary_t&) override { return fail("binary values are not JSON"); }
-  bool start_object(std::size_t) override { return put(json::object(), true); }
-  bool key(string_t& k) override {
-    if (stack_.back()->contains(k)) return fail(fmt::format("duplicate key {}", csv::quote(k)));
-    key_ = std::move(k);
-    return true;
-  }
-  bool end_object() override { return pop(); }
-  bool start_array(std::size_t) override { return put(json::array(), true); }
-  bool end_array() override { return pop(); }
-  bool parse_error(std::size_t, const std::string&, const nlohmann::detail::exception& ex) override {
-    std::string what = ex.what();
-    if (const auto b = what.find("] "); b != std::string::npos) what.erase(0, b + 2);
-    if (what.rfind("parse error at line ", 0) == 0) {
-      if (const auto colon = what.find(": "); colon != std::string::npos) what.erase(0, colon + 2);
-    }
-    error_line_ = c_->line;
-    error_ = "invalid JSON: " + what;
-    return false;
-  }
-
-  json root;
-  std::map<std::string, std::size_t> lines;
-  std::string error_;
-  std::size_t error_line_ = 0;
-
- private:
-  bool put(json&& v, bool container) {
-    std::string path;
-    json* slot = nullptr;
-    if (stack_.empty()) {
-      root = std::move(v);
-      slot = &root;
-    } else if (stack_.back()->is_array()) {
-      path = paths_.back() + "/" + std::to_string(stack_.back()->size());
-      stack_.back()->push_back(std::move(v));
-      slot = &stack_.back()->back();
-    } else {
-      path = paths_.back() + "/" + key_;
-      slot = &(*stack_.back())[key_];
-      *slot = std::move(v);
-    }
-    lines[path] = c_->token_line;
-    if (container) {
-      if (stack_.size() >= kMaxJsonDepth) return fail("nested too deeply");
-      stack_.push_back(slot);
-      paths_.push_back(std::move(path));
-    }
-    return true;
-  }
-  bool pop() {
-    stack_.pop_back();
-    paths_.pop_back();
-    return true;
-  }
-  bool fail(std::string m) {
-    error_ = std::move(m);
-    error_line_ = c_->token_line;
-    return false;
-  }
-  const LineCounter* c_;
-  std::vector<json*> stack_;
-  std::vector<std::string> paths_;
-  std::string key_;
-};
-
 struct Node {
   const json* v;
-  std::string path;  // JSON pointer (keys unescaped: scenario keys never contain '/' or '~')
+  std::string path;  // JSON pointer (detail::escape_pointer_token)
   std::string name;  // as users read it: "star_trackers[0].sigma_arcsec"
 };
 
@@ -477,7 +365,8 @@ class Reader {
     }
   }
   Node child(const Node& obj, const std::string& key) const {
-    return Node{&(*obj.v)[key], obj.path + "/" + key, obj.name.empty() ? key : obj.name + "." + key};
+    return Node{&(*obj.v)[key], obj.path + "/" + detail::escape_pointer_token(key),
+                obj.name.empty() ? key : obj.name + "." + key};
   }
   std::optional<Node> find(const Node& obj, const std::string& key) const {
     if (!obj.v->contains(key)) return std::nullopt;
@@ -693,24 +582,10 @@ ojson mat_json(const Eigen::Matrix3d& m) {
 }  // namespace
 
 Scenario parse_scenario(std::string_view text, const std::string& file_name) {
-  if (text.empty()) throw InputError(file_name, 1, "empty file (expected a JSON object)");
-  if (text.size() > kMaxJsonBytes) throw InputError(file_name, 0, fmt::format("file larger than {} bytes", kMaxJsonBytes));
-  LineCounter counter;
-  Builder builder(&counter);
-  bool ok = false;
-  try {
-    ok = json::sax_parse(CountingIterator(text.data(), &counter), CountingIterator(text.data() + text.size(), &counter),
-                         &builder, json::input_format_t::json, /*strict=*/true, /*ignore_comments=*/false);
-  } catch (const json::exception& e) {
-    throw InputError(file_name, counter.line, std::string("invalid JSON: ") + e.what());
-  }
-  if (!ok || !builder.error_.empty()) {
-    throw InputError(file_name, builder.error_.empty() ? counter.line : builder.error_line_,
-                     builder.error_.empty() ? "invalid JSON" : builder.error_);
-  }
-  const Reader reader(file_name, builder.lines);
-  const Node doc{&builder.root, "", ""};
-  if (!builder.root.is_object()) reader.fail(doc, "expected a JSON object");
+  const detail::LocatedJson parsed = detail::parse_located_json(text, file_name);
+  const Reader reader(file_name, parsed.lines);
+  const Node doc{&parsed.root, "", ""};
+  if (!parsed.root.is_object()) reader.fail(doc, "expected a JSON object");
   Scenario s = read_document(reader, doc);
   try {
     validate_scenario(s);  // a safety net: the reader above has checked every rule with its line
