@@ -62,6 +62,7 @@ struct Accumulator {
   double sum_nees = 0.0;
   double seconds = 0.0;
   std::size_t false_total = 0, false_rejected = 0, true_total = 0, true_rejected = 0;
+  std::vector<std::string> failures;
 };
 
 // Uniform over SO(3): a normalized 4-D Gaussian.
@@ -206,12 +207,20 @@ int main(int argc, char** argv) {
       const std::vector<std::string> methods = {"mekf", "smoother", "batch", "mekf (wrong init)"};
       Eigen::Vector3d crb_sum = Eigen::Vector3d::Zero();
       std::size_t crb_n = 0;
+      std::size_t skipped = 0;
       for (int run = 0; run < runs; ++run) {
         const std::uint64_t seed = 1000 + static_cast<std::uint64_t>(run);
         std::mt19937_64 gen(seed * 7919 + 17);
         Scenario s = base;
         if (holds_attitude(s)) s.attitude.q0_I_B = random_rotation(gen);
         const SimulatedDataset sim = simulate(s, catalog, seed);
+        std::size_t star_count = 0;
+        for (const StarExposure& e : sim.exposures) star_count += e.stars.size();
+        if (star_count < 10) {
+          // A random attitude can keep every tracker on the Sun or the Earth: nothing to estimate.
+          ++skipped;
+          continue;
+        }
         Dataset data;
         data.info = sim.info;
         data.gyro = sim.gyro;
@@ -233,13 +242,20 @@ int main(int argc, char** argv) {
           Accumulator& a = acc[m];
           app::EstimateResult r;
           const auto t0 = std::chrono::steady_clock::now();
-          if (m == "mekf (wrong init)") {
-            r = mekf_from_wrong_attitude(data, random_rotation(gen));
-          } else {
-            app::EstimateOptions o;
-            o.method = app::parse_method(m);
-            o.collect_residuals = true;
-            r = app::run_estimator(data, o);
+          try {
+            if (m == "mekf (wrong init)") {
+              r = mekf_from_wrong_attitude(data, random_rotation(gen));
+            } else {
+              app::EstimateOptions o;
+              o.method = app::parse_method(m);
+              o.collect_residuals = true;
+              r = app::run_estimator(data, o);
+            }
+          } catch (const std::exception& e) {
+            // A failed run counts as not converged; its message goes into the report.
+            ++a.runs;
+            a.failures.push_back(fmt::format("seed {}: {}", seed, e.what()));
+            continue;
           }
           a.seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
           const std::vector<EvaluationPoint> points = evaluate_rows(c, truth, data.info, r);
@@ -261,14 +277,15 @@ int main(int argc, char** argv) {
             }
           }
         }
-        fmt::print(stderr, "\r{}: run {}/{}", name, run + 1, runs);
+        fmt::print(stderr, "\r{}: run {}/{} ", name, run + 1, runs);
       }
       fmt::print(stderr, "\n");
       const Eigen::Vector3d crb = (crb_sum / static_cast<double>(std::max<std::size_t>(crb_n, 1))).cwiseSqrt() * kArcsec;
-      const auto [lo, hi] = mean_nees_interval(static_cast<std::size_t>(runs), 3);
+      const std::size_t used = std::max<std::size_t>(static_cast<std::size_t>(runs) - skipped, 1);
+      const auto [lo, hi] = mean_nees_interval(used, 3);
       md << fmt::format("## `{}` — {}\n\n", name, builtin_scenario_description(name));
       md << fmt::format("CRB x/y/z: {:.3f} / {:.3f} / {:.3f} arcsec. NEES 95% interval for {} runs: [{:.2f}, {:.2f}].\n\n",
-                        crb.x(), crb.y(), crb.z(), runs, lo, hi);
+                        crb.x(), crb.y(), crb.z(), used, lo, hi);
       md << "| estimator | RMS x / y / z [″] | σ x / y / z [″] | RMS / CRB (worst axis) | NEES | conv. | recall | false alarms | time [s] |\n";
       md << "|---|---|---|---|---|---|---|---|---|\n";
       for (const std::string& m : methods) {
@@ -288,6 +305,13 @@ int main(int argc, char** argv) {
         md << fmt::format("| {} | {:.3f} / {:.3f} / {:.3f} | {:.3f} / {:.3f} / {:.3f} | {:.2f} | {:.2f} | {}/{} | {} | {} | {:.3f} |\n",
                           m, rms.x(), rms.y(), rms.z(), sig.x(), sig.y(), sig.z(), ratio, a.sum_nees / n, a.converged,
                           a.runs, recall, alarms, a.seconds / static_cast<double>(std::max<std::size_t>(a.runs, 1)));
+      }
+      if (skipped > 0) {
+        md << fmt::format("\n{} of {} runs had fewer than 10 stars in total (a random attitude kept the trackers on the "
+                          "Sun or the Earth) and were skipped.\n", skipped, runs);
+      }
+      for (const std::string& m : methods) {
+        for (const std::string& f : acc[m].failures) md << fmt::format("\n{} failed: {}\n", m, f);
       }
       md << "\n";
     }
