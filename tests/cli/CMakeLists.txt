@@ -1,6 +1,4 @@
 add_test(NAME cli.help COMMAND hamilton_cli --help)
-add_test(NAME cli.demo COMMAND hamilton_cli demo)
-set_tests_properties(cli.demo PROPERTIES PASS_REGULAR_EXPRESSION "V_SC  = \\[-0.85355[0-9] -0.16910[0-9] 0.49279[0-9]\\]")
 add_test(NAME cli.no_subcommand_is_usage_error COMMAND hamilton_cli)
 set_tests_properties(cli.no_subcommand_is_usage_error PROPERTIES WILL_FAIL TRUE)
 

@@ -15,6 +15,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <set>
 #include <sstream>
 #include <vector>
@@ -331,6 +332,43 @@ TEST_F(EstimateCli, HelpShowsAnExample) {
   EXPECT_EQ(r.code, 0);
   EXPECT_NE(r.output.find("Example"), std::string::npos);
   EXPECT_NE(r.output.find("--method"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace hamilton
+
+namespace hamilton {
+namespace {
+
+// `hamilton demo`: every estimator in one table, the plots, and numbers that an independent
+// `hamilton evaluate` of the files it wrote reproduces.
+TEST(DemoCli, PrintsTheComparisonTableAndWritesThePlots) {
+  TempDir tmp("demo");
+  const fs::path out = tmp.path / "demo";
+  const CliRun r = hamilton("demo --quiet --out " + q(out), true);
+  ASSERT_EQ(r.code, 0) << r.output;
+  std::map<std::string, double> rms;
+  std::istringstream lines(r.out);
+  for (std::string line; std::getline(lines, line);) {
+    for (const char* m : {"mekf", "smoother", "batch"}) {
+      const std::string name = m;
+      if (line.rfind(name + " ", 0) == 0) rms[name] = std::stod(line.substr(name.size()));
+    }
+  }
+  ASSERT_EQ(rms.size(), 3u) << r.out;
+  EXPECT_LT(rms["smoother"], rms["mekf"]);
+  EXPECT_LT(rms["batch"], rms["mekf"]);
+  for (const char* m : {"mekf", "smoother", "batch"}) {
+    const CliRun e = hamilton("evaluate " + q(out / "data") + " " + q(out / (std::string(m) + ".csv")) + " --json", true);
+    ASSERT_EQ(e.code, 0) << e.output;
+    const nlohmann::json j = nlohmann::json::parse(e.out);
+    EXPECT_NEAR(j["rms_angle_arcsec"].get<double>(), rms[m], 0.0005 + 1e-9) << m;  // the table prints 3 decimals
+    for (const char* kind : {"attitude-error", "bias", "residuals", "nees"}) {
+      const fs::path svg = out / "plots" / (std::string(m) + "-" + kind + ".svg");
+      EXPECT_TRUE(fs::exists(svg)) << svg;
+      EXPECT_GT(fs::file_size(svg), 1000u) << svg;
+    }
+  }
 }
 
 }  // namespace
