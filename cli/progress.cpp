@@ -14,11 +14,13 @@ Progress::~Progress() { done(); }
 void Progress::update(std::string_view stage, double fraction) {
   if (!enabled_) return;
   const auto now = std::chrono::steady_clock::now();
-  if (stage != stage_) {
+  const std::string_view step = stage.substr(0, stage.find(':'));
+  if (step != step_) {
     if (shown_) done();
-    stage_ = std::string(stage);
+    step_ = std::string(step);
     stage_start_ = now;
   }
+  stage_ = std::string(stage);
   using std::chrono::milliseconds;
   if (now - stage_start_ < std::chrono::seconds(2)) return;
   if (shown_ && now - last_print_ < milliseconds(250) && fraction < 1.0) return;

@@ -19,8 +19,9 @@ class Progress {
   Progress(const Progress&) = delete;
   Progress& operator=(const Progress&) = delete;
 
-  /// Reports `fraction` ∈ [0, 1] of `stage` done (negative: unknown). A new stage name restarts
-  /// the two-second delay.
+  /// Reports `fraction` ∈ [0, 1] of `stage` done (negative: unknown). The step is named by the
+  /// text before the first ':' ("batch: window 2/5, iteration 3" belongs to step "batch"); a new
+  /// step restarts the two-second delay, new detail within a step does not.
   void update(std::string_view stage, double fraction);
   /// Clears the progress line, if one is shown.
   void done();
@@ -28,7 +29,8 @@ class Progress {
  private:
   bool enabled_ = false;
   bool shown_ = false;
-  std::string stage_;
+  std::string step_;   // the step the delay is measured for
+  std::string stage_;  // the text shown
   std::chrono::steady_clock::time_point stage_start_{};
   std::chrono::steady_clock::time_point last_print_{};
 };
