@@ -109,7 +109,8 @@ void add_demo(CLI::App& app, Registry& registry) {
   CLI::App* sub = app.add_subcommand(
       "demo", "Simulate the built-in default scenario, run every estimator, compare them and plot the results");
   sub->add_option("--out", o->out, "Directory for the dataset, the estimates and the plots")->capture_default_str();
-  sub->add_option("--scenario", o->scenario, "Built-in scenario (see `hamilton simulate --help`)")
+  sub->add_option("--scenario", o->scenario, "Built-in scenario (see `hamilton simulate --list`)")
+      ->check(CLI::IsMember(builtin_scenario_names()))
       ->capture_default_str();
   sub->add_option("--seed", o->seed, "Random seed of the simulation")->capture_default_str();
   sub->add_flag("--quiet", o->quiet, "No progress on stderr");

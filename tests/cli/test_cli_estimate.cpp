@@ -356,6 +356,7 @@ TEST(DemoCli, PrintsTheComparisonTableAndWritesThePlots) {
     }
   }
   ASSERT_EQ(rms.size(), 3u) << r.out;
+  EXPECT_EQ(hamilton("demo --quiet --scenario no-such --out " + q(tmp.path / "x")).code, 2);
   EXPECT_LT(rms["smoother"], rms["mekf"]);
   EXPECT_LT(rms["batch"], rms["mekf"]);
   for (const char* m : {"mekf", "smoother", "batch"}) {
