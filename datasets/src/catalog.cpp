@@ -41,6 +41,10 @@ class RecordParser {
   }
 
   void expect(std::size_t pos, char c, const char* what) const {
+    if (pos >= line_.size()) {
+      fail(std::string(what) + ": the record ends at column " + std::to_string(line_.size()) + ", expected '" + c +
+           "' at column " + std::to_string(pos + 1));
+    }
     if (line_[pos] != c) {
       fail(std::string(what) + ": expected '" + c + "' at column " + std::to_string(pos + 1));
     }

@@ -156,6 +156,9 @@ TEST(CatalogRecord, RejectsMalformedRecordsWithFileLineAndColumn) {
   EXPECT_TRUE(RejectedAt(with(kRigel, 61, "0,05"), "variability amplitude"));
   EXPECT_TRUE(RejectedAt(with(kRigel, 65, "  2.0 "), "variability period"));
   EXPECT_TRUE(RejectedAt(with(kSirius, 72, ";"), "name list"));
+  // Records that end right after a ',' (found by fuzz_catalog: the ", " check read past the end).
+  EXPECT_TRUE(RejectedAt(kSirius.substr(0, 73), "the record ends at column 73"));
+  EXPECT_TRUE(RejectedAt(kSirius.substr(0, 82), "the record ends at column 82"));
   EXPECT_TRUE(RejectedAt(kSirius.substr(0, 78), "genitive"));
   EXPECT_TRUE(RejectedAt(with(kSirius, 81, ";"), "long name"));
   EXPECT_TRUE(RejectedAt(kSirius.substr(0, 83), "long name"));
