@@ -1,7 +1,9 @@
 # libFuzzer targets, one per reader. Built only with -DHAMILTON_FUZZ=ON and clang, in a build where
 # every hamilton source is instrumented (the top-level CMakeLists adds -fsanitize=fuzzer-no-link).
 # Each target becomes a ctest test that fuzzes for HAMILTON_FUZZ_SECONDS from a seed corpus and
-# fails on any crash, leak or sanitizer report.
+# fails on any crash, leak or sanitizer report. A fixed -seed makes the gate repeatable: CI replays
+# the mutation sequence that was checked before the commit (a faster machine only goes further
+# along it). Fuzz deeper by hand with a random seed: build-fuzz/bin/fuzz_X -max_total_time=600 DIR.
 set(HAMILTON_FUZZ_SECONDS 60 CACHE STRING "Seconds each fuzz target runs under ctest")
 
 # hamilton_add_fuzzer(NAME SOURCE SEED_DIR)
@@ -13,7 +15,7 @@ function(hamilton_add_fuzzer name source seeds)
   set(corpus ${CMAKE_CURRENT_BINARY_DIR}/corpus/${name})
   add_test(NAME fuzz.${name}
            COMMAND ${CMAKE_COMMAND} -E env ASAN_OPTIONS=detect_leaks=1 UBSAN_OPTIONS=halt_on_error=1
-                   $<TARGET_FILE:${name}> -max_total_time=${HAMILTON_FUZZ_SECONDS} -timeout=10
+                   $<TARGET_FILE:${name}> -seed=1 -max_total_time=${HAMILTON_FUZZ_SECONDS} -timeout=10
                    -rss_limit_mb=2048 -print_final_stats=1 ${corpus} ${seeds})
   set_tests_properties(fuzz.${name} PROPERTIES TIMEOUT 900)
   file(MAKE_DIRECTORY ${corpus})
