@@ -198,7 +198,7 @@ int main(int argc, char** argv) {
           "* **NEES**: mean attitude NEES (3 dof, full covariance) over all epochs and runs; ideal 3. The 95% "
           "interval is that of the mean of N independent runs (epochs within a run are correlated).\n"
           "* **conv.**: runs whose error stays within 10σ on every axis over the whole second half of the "
-          "record (a run that did not converge is off by many σ; a correct one passes with certainty). "
+          "record (a run that did not converge is off by many σ; a correct, consistent one fails with probability ~1e-23 per sample). "
           "For attitude-holding scenarios the true initial attitude is uniform over SO(3) in every run; "
           "`mekf (wrong init)` starts the MEKF from a uniformly random wrong attitude with a 180° 1σ "
           "covariance (the filter detects the large uncertainty and re-initializes from QUEST).\n"
