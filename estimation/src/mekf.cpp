@@ -237,24 +237,9 @@ InputStatus Mekf::add_gyro(const GyroSample& sample) {
     // Measurements queued before the clock started: those before this sample cannot be
     // propagated to (no rate before the first sample).
     while (!queue_.empty() && queue_.front().t < sample.t) {
-      Pending p = std::move(queue_.front());
+      const Pending p = std::move(queue_.front());
       queue_.erase(queue_.begin());
-      MeasurementRecord rec;
-      rec.t = p.t;
-      rec.verdict = Verdict::rejected_out_of_order;
-      if (p.exposure) {
-        rec.tracker = p.exposure->tracker;
-        for (std::size_t i = 0; i < p.exposure->stars.size(); ++i) {
-          rec.index = i;
-          rec.star_id = p.exposure->stars[i].star_id;
-          log_rejection(rec, nullptr);
-        }
-      } else {
-        rec.kind = MeasurementKind::tracker_attitude;
-        rec.tracker = p.attitude->tracker;
-        rec.dof = 3;
-        log_rejection(rec, nullptr);
-      }
+      reject_pending(p, Verdict::rejected_out_of_order);
     }
     return InputStatus::started;
   }
@@ -319,24 +304,7 @@ void Mekf::finish() {
     // Groups at the current time need no further gyro data.
     process_queue_until(t_last_gyro_, Eigen::Vector3d::Zero());
   }
-  for (const Pending& p : queue_) {
-    MeasurementRecord rec;
-    rec.t = p.t;
-    rec.verdict = Verdict::rejected_after_last_gyro;
-    if (p.exposure) {
-      rec.tracker = p.exposure->tracker;
-      for (std::size_t i = 0; i < p.exposure->stars.size(); ++i) {
-        rec.index = i;
-        rec.star_id = p.exposure->stars[i].star_id;
-        log_rejection(rec, nullptr);
-      }
-    } else {
-      rec.kind = MeasurementKind::tracker_attitude;
-      rec.tracker = p.attitude->tracker;
-      rec.dof = 3;
-      log_rejection(rec, nullptr);
-    }
-  }
+  for (const Pending& p : queue_) reject_pending(p, Verdict::rejected_after_last_gyro);
   queue_.clear();
 }
 
@@ -399,6 +367,26 @@ void Mekf::flush_step() {
   state_.t = t_last_gyro_;
   coning_.reset();
   emit_gyro_epoch();
+}
+
+// Logs every measurement of a queued entry that can no longer be processed.
+void Mekf::reject_pending(const Pending& p, Verdict verdict) {
+  MeasurementRecord rec;
+  rec.t = p.t;
+  rec.verdict = verdict;
+  if (p.exposure) {
+    rec.tracker = p.exposure->tracker;
+    for (std::size_t i = 0; i < p.exposure->stars.size(); ++i) {
+      rec.index = i;
+      rec.star_id = p.exposure->stars[i].star_id;
+      log_rejection(rec, nullptr);
+    }
+  } else {
+    rec.kind = MeasurementKind::tracker_attitude;
+    rec.tracker = p.attitude->tracker;
+    rec.dof = 3;
+    log_rejection(rec, nullptr);
+  }
 }
 
 void Mekf::covariance_step(const Eigen::Vector3d& omega_hat_B, double dt) {

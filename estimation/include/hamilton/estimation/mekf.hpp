@@ -286,6 +286,7 @@ class Mekf {
   void process_queue_until(double t, const Eigen::Vector3d& omega_G);
   void process_group(const std::vector<Pending>& group);
   void log_rejection(MeasurementRecord record, std::vector<MeasurementRecord>* epoch_records);
+  void reject_pending(const Pending& p, Verdict verdict);
   void emit_gyro_epoch();
 
   MekfParameters params_;
