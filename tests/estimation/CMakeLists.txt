@@ -1,6 +1,7 @@
 hamilton_add_test(test_estimation_models test_models.cpp LIBS hamilton::estimation)
 hamilton_add_test(test_estimation_wahba test_wahba.cpp LIBS hamilton::estimation)
 hamilton_add_test(test_estimation_banded_covariance test_banded_covariance.cpp LIBS hamilton_batch)
+hamilton_add_test(test_segment_covariance test_segment_covariance.cpp LIBS hamilton_batch)
 hamilton_add_test(test_batch_manifold test_batch_manifold.cpp LIBS hamilton_batch GTest::gmock)
 hamilton_add_test(test_preintegration test_preintegration.cpp LIBS hamilton_batch GTest::gmock)
 hamilton_add_test(test_batch_residuals test_batch_residuals.cpp LIBS hamilton_batch GTest::gmock)

@@ -2,7 +2,9 @@
 // header. Storage is reused so that the peak memory is the input plus the output: during the
 // forward pass the output's diagonal blocks hold the inverse Cholesky factors X_k (S_k⁻¹ = X_kᵀX_k)
 // and its upper blocks hold G_k; the backward pass overwrites them in place with Σ_{k,k}, Σ_{k,k+1}.
+// The segmented-bias chain (segment_covariance.hpp) shares the pivot factorization and its tests.
 #include <hamilton/estimation/batch/banded_covariance.hpp>
+#include <hamilton/estimation/batch/segment_covariance.hpp>
 
 #include <Eigen/Cholesky>
 
@@ -222,6 +224,161 @@ ArrowCovariance<n, m> arrow_marginal_covariance(const ArrowInformation<n, m>& in
   for (std::size_t k = 0; k < N; ++k) {
     if (!all_finite(out.border[k])) {
       fail_pd(kFunction, k, false, "the covariance overflowed (the information is too close to singular)");
+    }
+  }
+  return out;
+}
+
+namespace {
+
+using Mat6 = Mat<6, 6>;
+
+// One forward elimination step of the segmented chain. Z = E + 6: the joint information `z` is
+// ordered [e; r] with e the E eliminated variables and r = x_{k+1} = [δθ_{k+1}; δb_{s(k+1)}].
+// `origin` holds, for every z entry, its diagonal before any elimination (for the cancellation
+// test); returns Y_{k+1} and fills the conditional e = G r + ε, Cov ε = M⁻¹, and the origin of
+// the new frontier.
+template <int E>
+Mat6 eliminate(const Mat<E + 6, E + 6>& z, const Mat<E + 6, 1>& origin, double tol, std::size_t k,
+               Mat<E, 6>& G, Mat<E, E>& Minv, Mat<6, 1>& frontier_origin) {
+  static constexpr const char* kFunction = "segmented_chain_covariance";
+  const Mat<E, E> M = symmetric_part<E>(z.template topLeftCorner<E, E>());
+  const Mat<E, E> X = checked_inverse_factor<E>(M, origin.template head<E>(), tol, kFunction, k, false);
+  const Mat<E, 6> W = X * z.template topRightCorner<E, 6>();
+  Minv = symmetric_part<E>(X.transpose() * X);
+  G = -(X.transpose() * W);
+  frontier_origin = origin.template tail<6>();
+  return symmetric_part<6>(symmetric_part<6>(z.template bottomRightCorner<6, 6>()) - W.transpose() * W);
+}
+
+void validate_segmented(const SegmentedChainInformation& info, const BandedCovarianceOptions& options) {
+  auto shape_error = [](const std::string& why) {
+    throw BandedShapeError("segmented_chain_covariance: " + why);
+  };
+  if (!(options.pivot_tolerance >= 0.0 && options.pivot_tolerance < 1.0)) {
+    shape_error("pivot_tolerance must lie in [0, 1)");
+  }
+  const std::size_t N = info.star.size();
+  if (N == 0) shape_error("no epochs (N must be at least 1)");
+  if (info.interval.size() != N - 1) {
+    shape_error("expected " + std::to_string(N - 1) + " interval blocks for " + std::to_string(N) + " epochs, got " +
+                std::to_string(info.interval.size()));
+  }
+  const std::vector<std::size_t>& sb = info.segment_begin;
+  if (sb.empty() || sb.front() != 0) shape_error("segment_begin must start with epoch 0");
+  for (std::size_t j = 1; j < sb.size(); ++j) {
+    if (!(sb[j] > sb[j - 1] && sb[j] < N)) {
+      shape_error("segment_begin must be strictly increasing and below N (entry " + std::to_string(j) + ")");
+    }
+  }
+  if (info.walk.size() + 1 != sb.size()) {
+    shape_error("expected " + std::to_string(sb.size() - 1) + " random-walk blocks for " +
+                std::to_string(sb.size()) + " segments, got " + std::to_string(info.walk.size()));
+  }
+  for (std::size_t k = 0; k < N; ++k) {
+    if (!all_finite(info.star[k])) shape_error("star block " + std::to_string(k) + " is not finite");
+  }
+  for (std::size_t k = 0; k + 1 < N; ++k) {
+    if (!all_finite(info.interval[k])) shape_error("interval block " + std::to_string(k) + " is not finite");
+  }
+  for (std::size_t j = 0; j < info.walk.size(); ++j) {
+    if (!all_finite(info.walk[j])) shape_error("random-walk block " + std::to_string(j) + " is not finite");
+  }
+  if (!all_finite(info.prior)) shape_error("prior block is not finite");
+}
+
+}  // namespace
+
+SegmentedChainCovariance segmented_chain_covariance(const SegmentedChainInformation& info,
+                                                    const BandedCovarianceOptions& options) {
+  validate_segmented(info, options);
+  const double tol = options.pivot_tolerance;
+  const std::size_t N = info.star.size();
+  // new_segment[k]: epoch k + 1 starts a segment (the step from k eliminates δθ_k and δb_{s(k)}).
+  std::vector<char> new_segment(N, 0);
+  for (std::size_t j = 1; j < info.segment_begin.size(); ++j) new_segment[info.segment_begin[j] - 1] = 1;
+
+  SegmentedChainCovariance out;
+  // During the forward pass out.marginal[k] holds M_k⁻¹ (top-left E×E) and out.cross[k] holds G_k
+  // (top E rows); the backward pass overwrites both in place.
+  out.marginal.assign(N, Mat6::Zero());
+  out.cross.assign(N - 1, Mat6::Zero());
+
+  Mat6 Y = Mat6::Zero();
+  Y.topLeftCorner<3, 3>() = info.star[0];
+  Y.bottomRightCorner<3, 3>() = info.prior;
+  Mat<6, 1> origin = Y.diagonal();
+  std::size_t segment = 0;
+  for (std::size_t k = 0; k + 1 < N; ++k) {
+    const Mat<9, 9>& I = info.interval[k];  // (δθ_k, δθ_{k+1}, δb_{s(k)})
+    if (!new_segment[k]) {
+      // z = [δθ_k | δθ_{k+1}, δb_j]: the interval's own order.
+      Mat<9, 9> z = I;
+      z.topLeftCorner<3, 3>() += Y.topLeftCorner<3, 3>();
+      z.block<3, 3>(0, 6) += Y.topRightCorner<3, 3>();
+      z.block<3, 3>(6, 0) += Y.bottomLeftCorner<3, 3>();
+      z.bottomRightCorner<3, 3>() += Y.bottomRightCorner<3, 3>();
+      z.block<3, 3>(3, 3) += info.star[k + 1];
+      Mat<9, 1> zo = z.diagonal();
+      zo.head<3>() += origin.head<3>() - Y.diagonal().head<3>();
+      zo.tail<3>() += origin.tail<3>() - Y.diagonal().tail<3>();
+      Mat<3, 6> G;
+      Mat<3, 3> Minv;
+      Y = eliminate<3>(z, zo, tol, k, G, Minv, origin);
+      out.cross[k].topRows<3>() = G;
+      out.marginal[k].topLeftCorner<3, 3>() = Minv;
+    } else {
+      // z = [δθ_k, δb_j | δθ_{k+1}, δb_{j+1}].
+      Mat<12, 12> z = Mat<12, 12>::Zero();
+      z.topLeftCorner<6, 6>() = Y;
+      const int map[9] = {0, 1, 2, 6, 7, 8, 3, 4, 5};
+      for (int a = 0; a < 9; ++a) {
+        for (int b = 0; b < 9; ++b) z(map[a], map[b]) += I(a, b);
+      }
+      z.block<3, 3>(3, 3) += info.walk[segment].topLeftCorner<3, 3>();
+      z.block<3, 3>(3, 9) += info.walk[segment].topRightCorner<3, 3>();
+      z.block<3, 3>(9, 3) += info.walk[segment].bottomLeftCorner<3, 3>();
+      z.block<3, 3>(9, 9) += info.walk[segment].bottomRightCorner<3, 3>();
+      z.block<3, 3>(6, 6) += info.star[k + 1];
+      Mat<12, 1> zo = z.diagonal();
+      zo.head<6>() += origin - Y.diagonal();
+      Mat<6, 6> G;
+      Mat<6, 6> Minv;
+      Y = eliminate<6>(z, zo, tol, k, G, Minv, origin);
+      out.cross[k] = G;
+      out.marginal[k] = Minv;
+      ++segment;
+    }
+  }
+  {
+    const Mat6 X = checked_inverse_factor<6>(Y, origin, tol, "segmented_chain_covariance", N - 1, false);
+    out.marginal[N - 1] = symmetric_part<6>(X.transpose() * X);
+  }
+  for (std::size_t k = N - 1; k-- > 0;) {
+    const Mat6& S = out.marginal[k + 1];  // Σ_{k+1} = Cov(r)
+    if (!new_segment[k]) {
+      const Mat<3, 6> G = out.cross[k].topRows<3>();
+      const Mat<3, 6> GS = G * S;                     // Cov(δθ_k, x_{k+1})
+      const Mat<3, 3> cov_e = out.marginal[k].topLeftCorner<3, 3>() + GS * G.transpose();
+      Mat6 P;
+      P.topLeftCorner<3, 3>() = cov_e;
+      P.topRightCorner<3, 3>() = GS.rightCols<3>();   // the bias is δb_{s(k+1)} = δb_{s(k)}
+      P.bottomLeftCorner<3, 3>() = GS.rightCols<3>().transpose();
+      P.bottomRightCorner<3, 3>() = S.bottomRightCorner<3, 3>();
+      out.marginal[k] = symmetric_part<6>(P);
+      out.cross[k].topRows<3>() = GS;
+      out.cross[k].bottomRows<3>() = S.bottomRows<3>();
+    } else {
+      const Mat6 G = out.cross[k];
+      const Mat6 GS = G * S;
+      out.marginal[k] = symmetric_part<6>(out.marginal[k] + GS * G.transpose());
+      out.cross[k] = GS;
+    }
+  }
+  for (std::size_t k = 0; k < N; ++k) {
+    if (!all_finite(out.marginal[k]) || (k + 1 < N && !all_finite(out.cross[k]))) {
+      fail_pd("segmented_chain_covariance", k, false,
+              "the covariance overflowed (the information is too close to singular)");
     }
   }
   return out;
