@@ -34,6 +34,7 @@ struct EstimateCliOptions {
   double edit_sigma = 4.0;
   double window = 21600.0;
   double overlap = 600.0;
+  double bias_segment = 0.0;
   bool no_gating = false;
   bool quiet = false;
   bool json = false;
@@ -154,6 +155,7 @@ int run_estimate(const EstimateCliOptions& c) {
   options.edit_sigma = c.edit_sigma;
   options.window_seconds = c.window;
   options.window_overlap_seconds = c.overlap;
+  options.bias_segment_seconds = c.bias_segment;
   options.collect_residuals = !c.residuals.empty();
 
   Progress progress(!c.quiet && !c.json);
@@ -248,6 +250,10 @@ void add_estimate(CLI::App& app, Registry& registry) {
       ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
   sub->add_option("--overlap", o->overlap, "Batch: overlap of consecutive windows [s]")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
+  sub->add_option("--bias-segment", o->bias_segment,
+                  "Batch: one gyro-bias block per segment of this length [s] (0 = one per exposure epoch)")
       ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
   sub->add_flag("--quiet", o->quiet, "No progress and no summary (errors are still printed)");

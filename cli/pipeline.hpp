@@ -49,6 +49,9 @@ struct EstimateOptions {
   /// The default 6 h keeps a full day at ~350 MB and is faster than one 24 h window.
   double window_seconds = 21600.0;
   double window_overlap_seconds = 600.0;
+  /// Batch: length of the gyro-bias segments [s] (batch::BatchOptions::bias_segment_seconds);
+  /// 0 = a bias block per exposure epoch.
+  double bias_segment_seconds = 0.0;
   /// Collect every star measurement's residual and verdict (for --residuals and the plots).
   bool collect_residuals = false;
 };

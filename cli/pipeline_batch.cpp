@@ -99,6 +99,7 @@ EstimateResult run_batch(const Dataset& data, const EstimateOptions& options, co
   const double span = data.exposures.empty() ? 0.0 : data.exposures.back().t - data.exposures.front().t;
   o.window_seconds = span > options.window_seconds ? options.window_seconds : 0.0;
   o.window_overlap_seconds = options.window_overlap_seconds;
+  o.bias_segment_seconds = options.bias_segment_seconds;
   if (progress) {
     o.progress = [&progress](const batch::BatchProgress& p) {
       // The solve has no known length: report the iteration in the stage name.

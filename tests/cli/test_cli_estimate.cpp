@@ -138,6 +138,42 @@ TEST_F(EstimateCli, BatchAgreesWithTheSmootherAndIsConsistent) {
   }
 }
 
+// Windows, their overlap and bias segments from the command line: the 600 s dataset in two
+// windows of 400 s, with one bias block per 10 s. The solution stays consistent and as accurate as
+// the one-window, per-epoch solution; the bias is piecewise constant outside the overlap.
+TEST_F(EstimateCli, BatchWindowsAndBiasSegmentsFromTheCommandLine) {
+  TempDir tmp("batchwin");
+  ASSERT_EQ(hamilton("estimate " + q(data_) + " --quiet --method batch --out " + q(tmp.path / "one.csv")).code, 0);
+  const CliRun b = hamilton("estimate " + q(data_) + " --json --method batch --window 400 --overlap 100 --bias-segment 10 --out " +
+                                q(tmp.path / "win.csv"),
+                            true);
+  ASSERT_EQ(b.code, 0) << b.output;
+  const nlohmann::json j = nlohmann::json::parse(b.out);
+  EXPECT_NE(j["datasets"][0]["summary"].get<std::string>().find("2 windows"), std::string::npos) << b.out;
+  const EvaluationSummary one = evaluate_estimate(data_ / "truth.csv", tmp.path / "one.csv");
+  const EvaluationSummary win = evaluate_estimate(data_ / "truth.csv", tmp.path / "win.csv");
+  EXPECT_NEAR(win.rms_angle_arcsec, one.rms_angle_arcsec, 0.05 * one.rms_angle_arcsec);
+  for (int i = 0; i < 3; ++i) EXPECT_GT(win.inside_3sigma_fraction[i], 0.95) << i;
+  ASSERT_TRUE(win.rms_bias_error_deg_per_h && one.rms_bias_error_deg_per_h);
+  EXPECT_LT(*win.rms_bias_error_deg_per_h, 1.5 * *one.rms_bias_error_deg_per_h);
+  // Windows [0, 400] and [200, 600] s (evenly spaced, docs/batch.md). Outside their overlap the
+  // bias changes only at 10 s boundaries (t is measured from the first exposure, at 0 s here).
+  EstimateReader reader(tmp.path / "win.csv");
+  EstimateRow row, prev;
+  std::size_t rows = 0, changes = 0, off_grid = 0;
+  while (reader.next(row)) {
+    if (rows > 0 && (row.t < 200.0 || prev.t > 400.0) && row.bias != prev.bias) {
+      ++changes;
+      if (std::floor(row.t / 10.0) == std::floor(prev.t / 10.0)) ++off_grid;
+    }
+    prev = row;
+    ++rows;
+  }
+  EXPECT_EQ(rows, 1201u);
+  EXPECT_EQ(off_grid, 0u);
+  EXPECT_GE(changes, 35u);  // 40 segment starts outside the overlap
+}
+
 // The edit report (batch) and the rejection log (MEKF) name the simulator's false stars.
 TEST_F(EstimateCli, FalseStarsAreNamedInTheResidualLog) {
   TempDir tmp("false");

@@ -3,7 +3,9 @@
 //   * linear regime: the batch MAP estimate equals the RTS smoother over an MEKF forward pass
 //     (means within 1% of σ, covariances within 1%), at the epochs and at the gyro samples;
 //   * the O(N) covariance equals ceres::Covariance (dense SVD) on the same residuals at the same
-//     point, for both bias models;
+//     point, for all three bias models (constant, a block per epoch, a block per segment);
+//   * bias segments: the per-epoch and constant models at the two ends of the segment length, and
+//     the gyro-rate bridge against the solution with extra (star-less) epochs;
 //   * Monte Carlo: per-axis RMS error matches the mean σ and the mean NEES is χ²-consistent;
 //   * any attitude over SO(3), either initialization: the same solution every time;
 //   * 5% false stars: σ-editing (with and without a robust loss) recovers the clean accuracy and
@@ -156,12 +158,30 @@ TEST(BatchSolver, AgreesWithTheRtsSmootherInTheLinearRegime) {
 // The same residuals as the solver (the shared cost functions, preintegrated at the solution's
 // bias), assembled here into a Ceres problem at the batch solution; ceres::Covariance with a
 // dense SVD then gives the reference marginals in the tangent space of BodyQuaternionManifold.
-void expect_covariance_matches_ceres(const Problem& p, const BatchResult& r, BiasModel model) {
+// The bias block of every epoch, computed here from the definitions in solver.hpp: one block in
+// all (constant), one per epoch (segment = 0), or one per segment ⌊(t − t_0)/T⌋ that has epochs.
+std::vector<std::size_t> bias_blocks(const BatchResult& r, BiasModel model, double segment) {
+  std::vector<std::size_t> block(r.epochs.size(), 0);
+  if (model == BiasModel::constant) return block;
+  for (std::size_t k = 1; k < r.epochs.size(); ++k) {
+    const bool same = segment > 0.0 && std::floor((r.epochs[k].t - r.epochs[0].t) / segment) ==
+                                           std::floor((r.epochs[k - 1].t - r.epochs[0].t) / segment);
+    block[k] = block[k - 1] + (same ? 0 : 1);
+  }
+  return block;
+}
+
+void expect_covariance_matches_ceres(const Problem& p, const BatchResult& r, BiasModel model, double segment = 0.0) {
   const std::size_t N = r.epochs.size();
+  const std::vector<std::size_t> blk = bias_blocks(r, model, segment);
   std::vector<Eigen::Vector4d> q(N);
-  std::vector<Eigen::Vector3d> b(model == BiasModel::random_walk ? N : 1);
+  std::vector<Eigen::Vector3d> b(blk.back() + 1);
+  std::vector<double> block_start(b.size());
   for (std::size_t k = 0; k < N; ++k) q[k] = r.epochs[k].q_I_B.xyzw();
-  for (std::size_t k = 0; k < b.size(); ++k) b[k] = r.epochs[k].bias_B;
+  for (std::size_t k = N; k-- > 0;) {
+    b[blk[k]] = r.epochs[k].bias_B;
+    block_start[blk[k]] = r.epochs[k].t;
+  }
   BodyQuaternionManifold manifold;
   ceres::Problem::Options po;
   po.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
@@ -177,15 +197,15 @@ void expect_covariance_matches_ceres(const Problem& p, const BatchResult& r, Bia
       problem.AddResidualBlock(new StarCost(p.trackers[e.tracker].q_B_S, o), nullptr, q[k].data());
     }
   }
-  auto bias = [&](std::size_t k) { return b.size() == 1 ? b[0].data() : b[k].data(); };
+  auto bias = [&](std::size_t k) { return b[blk[k]].data(); };
   for (std::size_t k = 0; k + 1 < N; ++k) {
     const PreintegratedRotation pre =
         preintegrate_gyro(p.d.gyro, r.epochs[k].t, r.epochs[k + 1].t, Eigen::Vector3d(bias(k)[0], bias(k)[1], bias(k)[2]), p.gyro);
     problem.AddResidualBlock(new GyroIntervalCost(pre), nullptr, q[k].data(), q[k + 1].data(), bias(k));
-    if (b.size() > 1) {
-      problem.AddResidualBlock(new BiasRandomWalkCost(p.gyro.rrw, r.epochs[k + 1].t - r.epochs[k].t), nullptr,
-                               b[k].data(), b[k + 1].data());
-    }
+  }
+  for (std::size_t j = 0; j + 1 < b.size(); ++j) {
+    problem.AddResidualBlock(new BiasRandomWalkCost(p.gyro.rrw, block_start[j + 1] - block_start[j]), nullptr,
+                             b[j].data(), b[j + 1].data());
   }
   problem.AddResidualBlock(new BiasPriorCost(Eigen::Vector3d::Zero(), *p.gyro.bias_sigma), nullptr, b[0].data());
 
@@ -222,16 +242,15 @@ void expect_covariance_matches_ceres(const Problem& p, const BatchResult& r, Bia
     worst = std::max(worst, rel.cwiseAbs().maxCoeff());
     if (k + 1 < N) {
       Matrix6d C;
-      C << get(q[k].data(), q[k + 1].data()), get(q[k].data(), bias(k + 1)),
-          (b.size() == 1 ? get(q[k + 1].data(), bias(k)).transpose()
-                         : Eigen::Matrix3d(get(b[k].data(), q[k + 1].data()))),
-          (b.size() == 1 ? get(bias(k), bias(k)) : get(b[k].data(), b[k + 1].data()));
+      C << get(q[k].data(), q[k + 1].data()), get(q[k].data(), bias(k + 1)), get(bias(k), q[k + 1].data()),
+          get(bias(k), bias(k + 1));
       const Vector6d sd1 = r.epochs[k + 1].P.diagonal().cwiseSqrt();
       const Matrix6d relc = sd.cwiseInverse().asDiagonal() * (r.cross[k] - C) * sd1.cwiseInverse().asDiagonal();
       worst = std::max(worst, relc.cwiseAbs().maxCoeff());
     }
   }
-  std::printf("O(N) covariance vs ceres::Covariance: max relative difference %.2e\n", worst);
+  std::printf("O(N) covariance vs ceres::Covariance (%zu bias blocks): max relative difference %.2e\n", b.size(),
+              worst);
   EXPECT_LT(worst, 1e-6);
 }
 
@@ -264,6 +283,101 @@ TEST(BatchSolver, CovarianceEqualsCeresCovarianceConstantBias) {
   expect_covariance_matches_ceres(p, r, BiasModel::constant);
 }
 
+TEST(BatchSolver, CovarianceEqualsCeresCovarianceSegmentedBias) {
+  const Problem p = make_problem(small_config(), 6, 2e-5);  // epochs every 2 s
+  BatchOptions o;
+  o.bias_segment_seconds = 7.0;  // 3 or 4 epochs per bias block
+  const BatchResult r = solve(p, o);
+  EXPECT_EQ(r.bias_segment_seconds, 7.0);
+  const std::vector<std::size_t> blk = bias_blocks(r, BiasModel::random_walk, 7.0);
+  for (std::size_t k = 1; k < r.epochs.size(); ++k) {
+    if (blk[k] == blk[k - 1]) {
+      EXPECT_EQ(r.epochs[k].bias_B, r.epochs[k - 1].bias_B) << k;
+    } else {
+      EXPECT_NE(r.epochs[k].bias_B, r.epochs[k - 1].bias_B) << k;
+    }
+  }
+  EXPECT_GT(blk.back() + 1, 4u);
+  EXPECT_LT(blk.back() + 1, r.epochs.size() / 2);
+  expect_covariance_matches_ceres(p, r, BiasModel::random_walk, 7.0);
+}
+
+// The two ends of the segment length: shorter than the epoch spacing is the per-epoch model
+// (exactly the same problem), longer than the data is one bias block, i.e. the constant model
+// (the same problem up to the first guess of the bias).
+TEST(BatchSolver, SegmentsReduceToThePerEpochAndTheConstantModels) {
+  const Problem p = make_problem(small_config(), 7, 2e-5);
+  BatchOptions fine;
+  fine.bias_segment_seconds = 1.5;  // epochs every 2 s
+  const BatchResult a = solve(p), b = solve(p, fine);
+  ASSERT_EQ(a.epochs.size(), b.epochs.size());
+  for (std::size_t k = 0; k < a.epochs.size(); ++k) {
+    const auto [dm, dc] = normalized_difference(b.epochs[k].q_I_B, b.epochs[k].bias_B, b.epochs[k].P,
+                                                a.epochs[k].q_I_B, a.epochs[k].bias_B, a.epochs[k].P);
+    EXPECT_LT(dm, 1e-12) << k;
+    EXPECT_LT(dc, 1e-12) << k;
+  }
+  BatchOptions constant;
+  constant.bias_model = BiasModel::constant;
+  BatchOptions one;
+  one.bias_segment_seconds = 1e6;
+  const BatchResult c = solve(p, constant), d = solve(p, one);
+  ASSERT_EQ(c.epochs.size(), d.epochs.size());
+  for (std::size_t k = 0; k < c.epochs.size(); ++k) {
+    const auto [dm, dc] = normalized_difference(d.epochs[k].q_I_B, d.epochs[k].bias_B, d.epochs[k].P,
+                                                c.epochs[k].q_I_B, c.epochs[k].bias_B, c.epochs[k].P);
+    EXPECT_LT(dm, 1e-4) << k;
+    EXPECT_LT(dc, 1e-6) << k;
+  }
+}
+
+// The bridge at gyro resolution for a piecewise-constant bias, against the batch solution itself
+// with extra epochs: an exposure without stars at a gyro time adds an attitude block there (and
+// splits one gyro interval in two) but no information, so the solution at that epoch is the
+// exact conditional the bridge computes.
+TEST(BatchSolver, GyroRateBridgeWithSegmentsEqualsExtraEpochs) {
+  for (const double segment : {7.0, 0.0}) {
+    SCOPED_TRACE(segment);
+    const Problem p = make_problem(small_config(), 8, 2e-5);
+    BatchOptions o;
+    if (segment > 0.0) {
+      o.bias_segment_seconds = segment;
+    } else {
+      o.bias_model = BiasModel::constant;
+    }
+    const BatchResult r = solve(p, o);
+    const std::vector<BatchEpoch> at = batch_at_gyro(p.gyro, p.d.gyro, r);
+    Problem extra = p;
+    std::vector<double> probe;
+    // Probes strictly inside an interval and in the segment of its start epoch: a probe before the
+    // first epoch of its segment would move that segment's start (a different problem).
+    std::size_t k = 0;
+    for (const BatchEpoch& e : at) {
+      while (k + 1 < r.epochs.size() && r.epochs[k + 1].t <= e.t) ++k;
+      const bool is_epoch = r.epochs[k].t == e.t;
+      const bool same_segment = segment == 0.0 || std::floor((e.t - r.epochs[0].t) / segment) ==
+                                                      std::floor((r.epochs[k].t - r.epochs[0].t) / segment);
+      if (!is_epoch && same_segment && probe.size() < 12 && k % 2 == 1) probe.push_back(e.t);
+    }
+    ASSERT_EQ(probe.size(), 12u);
+    for (const double t : probe) extra.d.exposures.push_back(StarExposure{t, 0, {}});
+    const BatchResult x = solve(extra, o);
+    double worst_mean = 0.0, worst_cov = 0.0;
+    for (const double t : probe) {
+      const auto ia = std::find_if(at.begin(), at.end(), [&](const BatchEpoch& e) { return e.t == t; });
+      const auto ix = std::find_if(x.epochs.begin(), x.epochs.end(), [&](const BatchEpoch& e) { return e.t == t; });
+      ASSERT_NE(ix, x.epochs.end());
+      const auto [dm, dc] = normalized_difference(ia->q_I_B, ia->bias_B, ia->P, ix->q_I_B, ix->bias_B, ix->P);
+      worst_mean = std::max(worst_mean, dm);
+      worst_cov = std::max(worst_cov, dc);
+    }
+    std::printf("bridge vs extra epochs (segment %.0f s): mean %.2e sigma, covariance %.2e\n", segment, worst_mean,
+                worst_cov);
+    EXPECT_LT(worst_mean, 1e-3);
+    EXPECT_LT(worst_cov, 1e-3);
+  }
+}
+
 // ---------------------------------------------------------------------------------------------
 // Monte Carlo consistency
 // ---------------------------------------------------------------------------------------------
@@ -281,7 +395,7 @@ SimConfig mc_config() {
   return cfg;
 }
 
-TEST(BatchSolver, MonteCarloRmsMatchesSigmaAndNeesIsChiSquareConsistent) {
+void expect_monte_carlo_consistent(const BatchOptions& options, const char* label) {
   const double bias_sigma = 2e-5;
   const int runs = 50;
   std::mt19937_64 gen(91);
@@ -295,7 +409,7 @@ TEST(BatchSolver, MonteCarloRmsMatchesSigmaAndNeesIsChiSquareConsistent) {
     c.bias0_B = bias_sigma * Eigen::Vector3d(n01(gen), n01(gen), n01(gen));
     c.q0_I_B = testing::Rng(3000 + m).rotation();
     const Problem p = make_problem(c, 900 + m, bias_sigma);
-    const BatchResult r = solve(p);
+    const BatchResult r = solve(p, options);
     ASSERT_TRUE(r.converged) << r.termination;
     double run_nees = 0.0;
     for (const BatchEpoch& e : r.epochs) {
@@ -309,7 +423,7 @@ TEST(BatchSolver, MonteCarloRmsMatchesSigmaAndNeesIsChiSquareConsistent) {
   }
   const double nees = nees_sum / runs;
   const double lo = chi_square_quantile(0.025, 6 * runs) / runs, hi = chi_square_quantile(0.975, 6 * runs) / runs;
-  std::printf("batch Monte Carlo: mean NEES %.3f (95%% interval [%.3f, %.3f])\n", nees, lo, hi);
+  std::printf("batch Monte Carlo (%s): mean NEES %.3f (95%% interval [%.3f, %.3f])\n", label, nees, lo, hi);
   EXPECT_GT(nees, lo);
   EXPECT_LT(nees, hi);
   for (int i = 0; i < 3; ++i) {
@@ -318,6 +432,18 @@ TEST(BatchSolver, MonteCarloRmsMatchesSigmaAndNeesIsChiSquareConsistent) {
     std::printf("axis %d: RMS %.3e rad, mean sigma %.3e rad, ratio %.3f\n", i, rms, sigma, rms / sigma);
     EXPECT_NEAR(rms / sigma, 1.0, 0.10) << "axis " << i;
   }
+}
+
+TEST(BatchSolver, MonteCarloRmsMatchesSigmaAndNeesIsChiSquareConsistent) {
+  expect_monte_carlo_consistent({}, "a bias block per epoch");
+}
+
+// Bias blocks of 10 s (5 epochs) while the truth's bias walks continuously: the variation inside a
+// segment (rrw·√(10 s) ≈ 6e-7 rad/s) is small against the bias σ, so the model stays consistent.
+TEST(BatchSolver, MonteCarloWithBiasSegmentsIsConsistent) {
+  BatchOptions o;
+  o.bias_segment_seconds = 10.0;
+  expect_monte_carlo_consistent(o, "10 s bias segments");
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -543,6 +669,14 @@ TEST(BatchSolver, RejectsUnusableInputWithBatchError) {
   o = {};
   o.window_seconds = 10;
   o.window_overlap_seconds = 20;
+  EXPECT_THROW(solve(p, o), BatchError);
+  o = {};
+  o.bias_segment_seconds = -1.0;
+  EXPECT_THROW(solve(p, o), BatchError);
+  o.bias_segment_seconds = std::nan("");
+  EXPECT_THROW(solve(p, o), BatchError);
+  o.bias_segment_seconds = 10.0;
+  o.bias_model = BiasModel::constant;  // segments belong to the random walk
   EXPECT_THROW(solve(p, o), BatchError);
   // Random walk without rrw.
   Problem q = p;

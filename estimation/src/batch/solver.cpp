@@ -42,7 +42,12 @@ void validate(const GyroModel& gyro, std::span<const StarTracker> trackers, std:
         (o.window_seconds == 0.0 || o.window_seconds > o.window_overlap_seconds))) {
     fail("window_seconds must be 0 (one window) or longer than window_overlap_seconds");
   }
-  if (o.bias_segment_seconds != 0.0) fail("bias_segment_seconds: only 0 (a bias block per epoch) is implemented");
+  if (!(std::isfinite(o.bias_segment_seconds) && o.bias_segment_seconds >= 0.0)) {
+    fail("bias_segment_seconds must be finite and >= 0");
+  }
+  if (o.bias_segment_seconds > 0.0 && o.bias_model != BiasModel::random_walk) {
+    fail("bias_segment_seconds applies to the random-walk bias model only");
+  }
   if (!finite_positive(o.repreintegration_threshold)) fail("repreintegration_threshold must be finite and > 0");
   if (!finite_positive(o.function_tolerance)) fail("function_tolerance must be finite and > 0");
   if (!finite_positive(o.default_bias_sigma)) fail("default_bias_sigma must be finite and > 0");
@@ -115,6 +120,23 @@ detail::PreparedData prepare(std::span<const StarExposure* const> sorted, std::s
   }
   d.star_begin.push_back(d.stars.size());
   return d;
+}
+
+// The bias block of every epoch (see BatchOptions::bias_segment_seconds); `t_origin` is the first
+// exposure of all the data, so that every window uses the same segment grid.
+void assign_bias_blocks(detail::PreparedData& d, const BatchOptions& o, double t_origin) {
+  const std::size_t N = d.t.size();
+  d.segment.assign(N, 0);
+  d.segment_begin.assign(1, 0);
+  if (o.bias_model == BiasModel::constant) return;
+  const double T = o.bias_segment_seconds;
+  double key = 0.0;
+  for (std::size_t k = 0; k < N; ++k) {
+    const double next = T > 0.0 ? std::floor((d.t[k] - t_origin) / T) : static_cast<double>(k);
+    if (k > 0 && next != key) d.segment_begin.push_back(k);
+    key = next;
+    d.segment[k] = d.segment_begin.size() - 1;
+  }
 }
 
 // Samples from the row at or before t0 to the row at or after t1.
@@ -313,7 +335,14 @@ InitialGuess initialize(const GyroModel& gyro, std::span<const StarTracker> trac
   out.q.reserve(N);
   for (std::size_t k = 0; k < N; ++k) out.q.push_back(*q[k]);
   if (options.bias_model == BiasModel::random_walk) {
-    out.b = bias;
+    // A block's guess is the mean over its epochs (the epoch's own value with a block per epoch).
+    const std::size_t M = data.segment_begin.size();
+    for (std::size_t j = 0; j < M; ++j) {
+      const std::size_t begin = data.segment_begin[j], end = j + 1 < M ? data.segment_begin[j + 1] : N;
+      Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+      for (std::size_t k = begin; k < end; ++k) sum += bias[k];
+      out.b.push_back(sum / static_cast<double>(end - begin));
+    }
   } else {
     // The filter's last estimate has seen all the data.
     out.b = {bias.back()};
@@ -337,6 +366,7 @@ BatchResult solve_batch(const GyroModel& gyro, std::span<const StarTracker> trac
 
   BatchResult result;
   result.bias_model = options.bias_model;
+  result.bias_segment_seconds = options.bias_segment_seconds;
   // Unusable stars are reported once, up front.
   for (const StarExposure* e : sorted) {
     for (std::size_t i = 0; i < e->stars.size(); ++i) {
@@ -387,7 +417,8 @@ BatchResult solve_batch(const GyroModel& gyro, std::span<const StarTracker> trac
     const auto lo = std::lower_bound(sorted.begin(), sorted.end(), ws, [](const auto* e, double t) { return e->t < t; });
     const auto hi = std::upper_bound(sorted.begin(), sorted.end(), we, [](double t, const auto* e) { return t < e->t; });
     const std::span<const StarExposure* const> part(&*lo, static_cast<std::size_t>(hi - lo));
-    const detail::PreparedData data = prepare(part, trackers);
+    detail::PreparedData data = prepare(part, trackers);
+    assign_bias_blocks(data, options, t_first);
     const std::span<const GyroSample> range = sample_range(samples, data.t.front(), data.t.back());
 
     if (options.progress) {
@@ -403,6 +434,7 @@ BatchResult solve_batch(const GyroModel& gyro, std::span<const StarTracker> trac
 
     WindowOut& o = outs[w];
     o.r.bias_model = options.bias_model;
+    o.r.bias_segment_seconds = options.bias_segment_seconds;
     detail::solve_window(gyro, range, data, std::move(guess), options, bias_sigma, w, windows.size(), o.r);
     o.t = data.t;
     result.iterations += o.r.iterations;
@@ -470,7 +502,9 @@ std::vector<BatchEpoch> batch_at_gyro(const GyroModel& gyro, std::span<const Gyr
   const std::vector<BatchEpoch>& ep = result.epochs;
   if (ep.empty()) throw BatchError("batch_at_gyro: the result has no epochs");
   if (result.cross.size() + 1 != ep.size()) throw BatchError("batch_at_gyro: result.cross must have N - 1 entries");
-  const double rrw = result.bias_model == BiasModel::random_walk ? gyro.rrw : 0.0;
+  // Piecewise-constant bias: the bias over interval k is epoch k's block (see the header).
+  const bool piecewise = result.bias_model == BiasModel::constant || result.bias_segment_seconds > 0.0;
+  const double rrw = piecewise ? 0.0 : gyro.rrw;
   std::vector<BatchEpoch> out;
   auto at_sample = [&](double t) {
     const auto it = std::lower_bound(samples.begin(), samples.end(), t,
@@ -515,9 +549,17 @@ std::vector<BatchEpoch> batch_at_gyro(const GyroModel& gyro, std::span<const Gyr
     }
     Vector6d dvec;
     dvec.head<3>() = boxminus(ep[k + 1].q_I_B, steps.back().q_nominal);
-    dvec.tail<3>() = ep[k + 1].bias_B - ep[k].bias_B;
     Eigen::Matrix<double, 12, 12> joint;
     joint << ep[k].P, result.cross[k], result.cross[k].transpose(), ep[k + 1].P;
+    if (piecewise) {
+      // The bridge ends at (δθ_{k+1}, δb of epoch k): replace the end's bias rows and columns by
+      // the start's (for one block per segment the two are the same variable inside a segment).
+      joint.block<12, 3>(0, 9) = joint.block<12, 3>(0, 3);
+      joint.block<3, 12>(9, 0) = joint.block<3, 12>(3, 0);
+      dvec.tail<3>().setZero();
+    } else {
+      dvec.tail<3>() = ep[k + 1].bias_B - ep[k].bias_B;
+    }
     Matrix6d F = Matrix6d::Identity(), QF = Matrix6d::Zero();
     for (std::size_t j = 0; j + 1 < M; ++j) {  // boundaries 1 … M−1 (interior)
       F = steps[j].Phi * F;

@@ -19,17 +19,21 @@ struct PreparedStar {
   StarObservation obs;         // obs.sigma > 0
 };
 
-/// The data of one window: epochs in increasing time, stars grouped by epoch.
+/// The data of one window: epochs in increasing time, stars grouped by epoch, and the bias block
+/// of every epoch. Bias block j holds epochs [segment_begin[j], segment_begin[j+1]): one block per
+/// epoch (random walk, bias_segment_seconds = 0), one per segment, or one in all (constant).
 struct PreparedData {
   std::vector<double> t;                       // distinct exposure times [s]
   std::vector<PreparedStar> stars;             // sorted by epoch
   std::vector<std::size_t> star_begin;         // stars of epoch k: [star_begin[k], star_begin[k+1])
+  std::vector<std::size_t> segment;            // bias block of epoch k (size N)
+  std::vector<std::size_t> segment_begin;      // first epoch of each bias block (segment_begin[0] = 0)
 };
 
 /// First guesses (one attitude per epoch, one bias per bias block).
 struct InitialGuess {
   std::vector<Quaternion> q;
-  std::vector<Eigen::Vector3d> b;  // size N (random walk) or 1 (constant)
+  std::vector<Eigen::Vector3d> b;  // size = PreparedData::segment_begin.size()
 };
 
 /// Initialization of one window (solver_init.cpp). `exposures` are the window's exposures in time

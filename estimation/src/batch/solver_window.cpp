@@ -7,6 +7,7 @@
 #include <hamilton/estimation/batch/manifold.hpp>
 #include <hamilton/estimation/batch/preintegration.hpp>
 #include <hamilton/estimation/batch/residuals.hpp>
+#include <hamilton/estimation/batch/segment_covariance.hpp>
 
 #include <ceres/iteration_callback.h>
 #include <ceres/loss_function.h>
@@ -68,7 +69,6 @@ class WindowSolver {
                const InitialGuess& guess, const BatchOptions& options, double bias_sigma)
       : gyro_(gyro), samples_(samples), data_(data), options_(options), loss_(make_loss(options)) {
     const std::size_t N = data.t.size();
-    random_walk_ = options.bias_model == BiasModel::random_walk;
     q_.resize(N);
     for (std::size_t k = 0; k < N; ++k) q_[k] = guess.q[k].xyzw();
     b_.assign(guess.b.begin(), guess.b.end());
@@ -85,15 +85,16 @@ class WindowSolver {
     pre_.resize(N > 0 ? N - 1 : 0);
     gyro_costs_.resize(pre_.size());
     for (std::size_t k = 0; k < pre_.size(); ++k) repreintegrate(k);
-    if (random_walk_) {
-      for (std::size_t k = 0; k + 1 < N; ++k) {
-        walks_.push_back(std::make_unique<BiasRandomWalkCost>(gyro.rrw, data.t[k + 1] - data.t[k]));
-      }
+    // The random walk sampled at the blocks' first epochs (one block per epoch: at every epoch).
+    const std::vector<std::size_t>& begin = data.segment_begin;
+    for (std::size_t j = 0; j + 1 < begin.size(); ++j) {
+      walks_.push_back(std::make_unique<BiasRandomWalkCost>(gyro.rrw, data.t[begin[j + 1]] - data.t[begin[j]]));
     }
     prior_ = std::make_unique<BiasPriorCost>(Eigen::Vector3d::Zero(), bias_sigma);
   }
 
-  Eigen::Vector3d& bias_of_interval(std::size_t k) { return random_walk_ ? b_[k] : b_[0]; }
+  Eigen::Vector3d& bias_of_interval(std::size_t k) { return b_[data_.segment[k]]; }
+  const Eigen::Vector3d& bias_of_interval(std::size_t k) const { return b_[data_.segment[k]]; }
 
   void repreintegrate(std::size_t k) {
     pre_[k] = preintegrate_gyro(samples_, data_.t[k], data_.t[k + 1], bias_of_interval(k), gyro_);
@@ -242,7 +243,6 @@ class WindowSolver {
   std::span<const GyroSample> samples_;
   const PreparedData& data_;
   const BatchOptions& options_;
-  bool random_walk_ = true;
   BodyQuaternionManifold manifold_;
   std::unique_ptr<ceres::LossFunction> loss_;
   std::vector<Eigen::Vector4d> q_;
@@ -268,13 +268,16 @@ Eigen::Matrix<double, Rows, 3> tangent(const Eigen::Matrix<double, Rows, 4, Eige
 
 }  // namespace
 
-// The Gauss–Newton information Λ = Σ Jᵀ W J at the solution, assembled block by block from the
-// same cost functions Ceres minimized (their analytic Jacobians), then inverted in its band by
-// selected inversion. A robust loss enters with its IRLS weight ρ′(|r|²) (1 for inliers of the
-// Huber loss), which is the information an M-estimator actually uses for that star.
+// The Gauss–Newton information Λ = Σ Jᵀ W J at the solution, assembled factor by factor from the
+// same cost functions Ceres minimized (their analytic Jacobians), then inverted along time by
+// segmented_chain_covariance (exact, O(N); the block-tridiagonal and arrow shapes are its special
+// cases of one bias block per epoch and one in all). A robust loss enters with its IRLS weight
+// ρ′(|r|²) (1 for inliers of the Huber loss), which is the information an M-estimator actually uses
+// for that star.
 void WindowSolver::covariance(std::vector<BatchEpoch>& epochs, std::vector<Matrix6d>& cross) const {
   const std::size_t N = q_.size();
-  std::vector<Eigen::Matrix3d> star_info(N, Eigen::Matrix3d::Zero());
+  SegmentedChainInformation info;
+  info.star.assign(N, Eigen::Matrix3d::Zero());
   for (std::size_t i = 0; i < stars_.size(); ++i) {
     if (!active_[i]) continue;
     const std::size_t k = data_.stars[i].epoch;
@@ -284,101 +287,51 @@ void WindowSolver::covariance(std::vector<BatchEpoch>& epochs, std::vector<Matri
     double* jac[] = {J.data()};
     if (!stars_[i]->Evaluate(params, r.data(), jac)) continue;
     const Eigen::Matrix<double, 2, 3> Jt = tangent<2>(J, q_[k]);
-    star_info[k] += star_weight(i) * Jt.transpose() * Jt;
+    info.star[k] += star_weight(i) * Jt.transpose() * Jt;
   }
-  struct GyroBlocks {
-    Eigen::Matrix3d A, B, C;  // ∂r/∂δθ_k, ∂r/∂δθ_{k+1}, ∂r/∂b
-  };
-  std::vector<GyroBlocks> gyro(gyro_costs_.size());
+  info.interval.resize(gyro_costs_.size());
   for (std::size_t k = 0; k < gyro_costs_.size(); ++k) {
-    const Eigen::Vector3d& bk = random_walk_ ? b_[k] : b_[0];
-    const double* params[] = {q_[k].data(), q_[k + 1].data(), bk.data()};
+    const double* params[] = {q_[k].data(), q_[k + 1].data(), bias_of_interval(k).data()};
     Eigen::Vector3d r;
     RowMajor34 J0, J1;
     RowMajor33 J2;
     double* jac[] = {J0.data(), J1.data(), J2.data()};
     gyro_costs_[k]->Evaluate(params, r.data(), jac);
-    gyro[k] = {tangent<3>(J0, q_[k]), tangent<3>(J1, q_[k + 1]), J2};
+    Eigen::Matrix<double, 3, 9> J;  // (δθ_k, δθ_{k+1}, δb)
+    J << tangent<3>(J0, q_[k]), tangent<3>(J1, q_[k + 1]), J2;
+    info.interval[k] = J.transpose() * J;
   }
   // The bias residuals have constant Jacobians ±I/s and I/σ; they are read from the cost
   // functions all the same, so that the information is exactly what the solver used.
-  auto bias_jacobians = [](const ceres::CostFunction& f, const double* b0, const double* b1) {
-    const double* params[] = {b0, b1};
+  info.segment_begin = data_.segment_begin;
+  for (std::size_t j = 0; j < walks_.size(); ++j) {
+    const double* params[] = {b_[j].data(), b_[j + 1].data()};
     Eigen::Vector3d r;
     RowMajor33 J0, J1;
     double* jac[] = {J0.data(), J1.data()};
-    f.Evaluate(params, r.data(), jac);
-    return std::make_pair(Eigen::Matrix3d(J0), Eigen::Matrix3d(J1));
-  };
-  Eigen::Matrix3d prior_info;
+    walks_[j]->Evaluate(params, r.data(), jac);
+    Eigen::Matrix<double, 3, 6> J;
+    J << J0, J1;
+    info.walk.push_back(J.transpose() * J);
+  }
   {
     const double* params[] = {b_[0].data()};
     Eigen::Vector3d r;
     RowMajor33 J;
     double* jac[] = {J.data()};
     prior_->Evaluate(params, r.data(), jac);
-    prior_info = J.transpose() * J;
+    info.prior = J.transpose() * J;
   }
 
+  const SegmentedChainCovariance cov = segmented_chain_covariance(info);
   epochs.resize(N);
-  cross.assign(N > 0 ? N - 1 : 0, Matrix6d::Zero());
   for (std::size_t k = 0; k < N; ++k) {
     epochs[k].t = data_.t[k];
     epochs[k].q_I_B = canonical(Quaternion::from_xyzw(q_[k][0], q_[k][1], q_[k][2], q_[k][3]).normalized());
-    epochs[k].bias_B = random_walk_ ? b_[k] : b_[0];
+    epochs[k].bias_B = b_[data_.segment[k]];
+    epochs[k].P = cov.marginal[k];
   }
-
-  if (random_walk_) {
-    BlockTridiagonal<6> info;
-    info.diagonal.assign(N, Matrix6d::Zero());
-    info.upper.assign(N - 1, Matrix6d::Zero());
-    for (std::size_t k = 0; k < N; ++k) info.diagonal[k].topLeftCorner<3, 3>() += star_info[k];
-    for (std::size_t k = 0; k + 1 < N; ++k) {
-      Eigen::Matrix<double, 3, 6> Jk;
-      Jk << gyro[k].A, gyro[k].C;
-      info.diagonal[k] += Jk.transpose() * Jk;
-      info.diagonal[k + 1].topLeftCorner<3, 3>() += gyro[k].B.transpose() * gyro[k].B;
-      info.upper[k].leftCols<3>() += Jk.transpose() * gyro[k].B;
-      const auto [Ji, Jj] = bias_jacobians(*walks_[k], b_[k].data(), b_[k + 1].data());
-      info.diagonal[k].bottomRightCorner<3, 3>() += Ji.transpose() * Ji;
-      info.diagonal[k + 1].bottomRightCorner<3, 3>() += Jj.transpose() * Jj;
-      info.upper[k].bottomRightCorner<3, 3>() += Ji.transpose() * Jj;
-    }
-    info.diagonal[0].bottomRightCorner<3, 3>() += prior_info;
-    const BlockTridiagonalCovariance<6> cov = banded_marginal_covariance(info);
-    for (std::size_t k = 0; k < N; ++k) epochs[k].P = cov.diagonal[k];
-    for (std::size_t k = 0; k + 1 < N; ++k) cross[k] = cov.upper[k];
-  } else {
-    ArrowInformation<3, 3> info;
-    info.chain.diagonal = star_info;
-    info.chain.upper.assign(N - 1, Eigen::Matrix3d::Zero());
-    info.border.assign(N, Eigen::Matrix3d::Zero());
-    info.corner = prior_info;
-    for (std::size_t k = 0; k + 1 < N; ++k) {
-      const GyroBlocks& g = gyro[k];
-      info.chain.diagonal[k] += g.A.transpose() * g.A;
-      info.chain.diagonal[k + 1] += g.B.transpose() * g.B;
-      info.chain.upper[k] += g.A.transpose() * g.B;
-      info.border[k] += g.A.transpose() * g.C;
-      info.border[k + 1] += g.B.transpose() * g.C;
-      info.corner += g.C.transpose() * g.C;
-    }
-    const ArrowCovariance<3, 3> cov = arrow_marginal_covariance(info);
-    for (std::size_t k = 0; k < N; ++k) {
-      Matrix6d& P = epochs[k].P;
-      P.topLeftCorner<3, 3>() = cov.chain.diagonal[k];
-      P.topRightCorner<3, 3>() = cov.border[k];
-      P.bottomLeftCorner<3, 3>() = cov.border[k].transpose();
-      P.bottomRightCorner<3, 3>() = cov.corner;
-    }
-    for (std::size_t k = 0; k + 1 < N; ++k) {
-      Matrix6d& C = cross[k];
-      C.topLeftCorner<3, 3>() = cov.chain.upper[k];
-      C.topRightCorner<3, 3>() = cov.border[k];
-      C.bottomLeftCorner<3, 3>() = cov.border[k + 1].transpose();
-      C.bottomRightCorner<3, 3>() = cov.corner;
-    }
-  }
+  cross = cov.cross;
 }
 
 double WindowSolver::star_weight(std::size_t i) const {

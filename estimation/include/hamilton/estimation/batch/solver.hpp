@@ -19,15 +19,17 @@
 //   * one GyroIntervalCost per interval between consecutive epochs (Forster preintegration with a
 //     first-order bias correction; re-preintegrated when |J_b (b − b̄)| exceeds
 //     BatchOptions::repreintegration_threshold);
-//   * bias: one constant block, or a random walk (a block per epoch) with BiasRandomWalkCost
-//     between neighbours; always a BiasPriorCost on the first (or only) bias block;
+//   * bias: one constant block, or a random walk (a block per epoch, or per segment of
+//     bias_segment_seconds) with BiasRandomWalkCost between neighbours; always a BiasPriorCost on
+//     the first (or only) bias block;
 //   * one StarCost per star, optionally under a robust loss, with GMAT-style σ-editing in an
 //     outer loop;
 //   * initialization from an MEKF forward pass (default) or from per-epoch QUEST chained by the
 //     gyro;
-//   * covariance of [δθ; δb] at every epoch in O(N) by selected inversion of the block-tridiagonal
-//     (random walk) or arrow-shaped (constant bias) Gauss–Newton information JᵀJ, assembled from
-//     the cost functions' own Jacobians at the solution;
+//   * covariance of [δθ; δb] at every epoch in O(N) by Gaussian elimination along time of the
+//     Gauss–Newton information JᵀJ (segment_covariance.hpp; block-tridiagonal for a bias block per
+//     epoch, arrow-shaped for a constant bias), assembled from the cost functions' own Jacobians at
+//     the solution;
 //   * optionally overlapping windows with blended joins for long data sets.
 //
 // Errors: invalid input or options throw BatchError (a std::invalid_argument) with a message
@@ -99,8 +101,16 @@ struct BatchProgress {
 struct BatchOptions {
   /// Bias model. Default random_walk (the MEKF's model).
   BiasModel bias_model = BiasModel::random_walk;
-  /// Reserved for bias blocks that span several epochs (piecewise-constant random walk). Only 0
-  /// (one bias block per epoch) is implemented; any other value throws BatchError. [s]
+  /// Length of the bias segments of the random-walk model [s]; 0 (default) gives one bias block per
+  /// epoch. With T > 0 the bias is piecewise constant: epoch k belongs to segment
+  /// ⌊(t_k − t_first)/T⌋ (t_first = the first exposure of all the data, so that windows share the
+  /// grid; segments without epochs are skipped), each segment has one bias block, the gyro
+  /// interval from epoch k to k+1 uses the block of epoch k's segment, and consecutive blocks are
+  /// tied by a BiasRandomWalkCost over the time between their first epochs (the random walk
+  /// sampled at the segment starts). A T shorter than every epoch spacing gives exactly the
+  /// per-epoch model. Fewer bias blocks make the problem smaller; the price is the bias's
+  /// variation inside a segment, ≈ rrw·√T per axis, which must stay small against its σ.
+  /// Must be finite and ≥ 0; T > 0 requires BiasModel::random_walk.
   double bias_segment_seconds = 0.0;
   /// 1σ of each component of the prior on the first bias block [rad/s], prior mean zero. Used when
   /// GyroModel::bias_sigma is empty. Default 1e-4 rad/s, the MEKF's default_bias_sigma.
@@ -186,6 +196,7 @@ struct BatchResult {
   /// Every star left out of the final solution (σ-edited or invalid), in time order.
   std::vector<EditRecord> edits;
   BiasModel bias_model = BiasModel::random_walk;  ///< the model used
+  double bias_segment_seconds = 0.0;    ///< the bias segment length used (0: a bias block per epoch)
   int iterations = 0;                   ///< Levenberg–Marquardt iterations, all passes and windows
   int passes = 0;                       ///< solves (editing and re-preintegration passes), all windows
   int repreintegrations = 0;            ///< passes caused by re-preintegration
@@ -216,7 +227,10 @@ BatchResult solve_batch(const GyroModel& gyro, std::span<const StarTracker> trac
 ///   K = Q₁ Φ₂ᵀ (Φ₂ Q₁ Φ₂ᵀ + Q₂)⁺,  x_t = (I − K Φ₂) Φ₁ x_k + K x_{k+1} + ε,  Cov ε = Q₁ − K Φ₂ Q₁,
 /// evaluated about the gyro propagation of epoch k, and the joint posterior of (x_k, x_{k+1})
 /// (result.epochs[k].P, result.cross[k], result.epochs[k+1].P) gives the mean and covariance.
-/// This is the RTS smoother at gyro resolution. `gyro` and `samples` must be those given to
+/// This is the RTS smoother at gyro resolution. With a piecewise-constant bias (constant model, or
+/// bias_segment_seconds > 0) the bias over the interval is epoch k's block: the bridge has no
+/// bias noise (rrw = 0) and ends at (δθ_{k+1}, epoch k's bias), whose joint with x_k is read from
+/// the same blocks; the estimates inside the interval carry epoch k's bias. `gyro` and `samples` must be those given to
 /// solve_batch. Throws BatchError if the result is empty or inconsistent.
 std::vector<BatchEpoch> batch_at_gyro(const GyroModel& gyro, std::span<const GyroSample> samples,
                                       const BatchResult& result);
