@@ -23,6 +23,8 @@
 //   BM_BatchWindowed/24    the day in overlapping 6 h windows (30 min overlap): the memory of one
 //                          window instead of the day, for data longer than a day.
 //   BM_BatchShort/M        solve_batch on exactly the same M minutes, for the comparison.
+//   BM_BatchSegmented/H    the defaults with one bias block per 10 s (bias_segment_seconds = 10)
+//                          instead of one per epoch: against BM_Batch/H (fewer parameter blocks).
 // Counters: epochs, iterations, "rms_arcsec" (attitude error against the simulated truth at the
 // exposure epochs, so that the textbook baseline and ours can be compared at the same accuracy),
 // "peak_MB" (the process's peak resident set so far, VmHWM; it includes the generated data of every
@@ -162,6 +164,12 @@ void BM_BatchWindowed(benchmark::State& state) {
   batch::BatchOptions o;
   o.window_seconds = 6 * 3600.0;
   o.window_overlap_seconds = 1800.0;
+  run_batch(state, 3600.0 * static_cast<double>(state.range(0)), o);
+}
+
+void BM_BatchSegmented(benchmark::State& state) {
+  batch::BatchOptions o;
+  o.bias_segment_seconds = 10.0;
   run_batch(state, 3600.0 * static_cast<double>(state.range(0)), o);
 }
 
@@ -355,6 +363,7 @@ BENCHMARK(BM_Textbook)->Arg(10)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_BatchAutodiff)->Arg(1)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(3);
 BENCHMARK(BM_BatchSchur)->Arg(1)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(3);
 BENCHMARK(BM_Batch)->Arg(1)->Arg(6)->Arg(24)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(1);
+BENCHMARK(BM_BatchSegmented)->Arg(1)->Arg(24)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(1);
 BENCHMARK(BM_BatchWindowed)->Arg(24)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(1);
 BENCHMARK(BM_RtsSmoother)->Arg(1)->Arg(6)->Arg(24)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(1);
 
