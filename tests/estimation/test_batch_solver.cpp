@@ -78,6 +78,20 @@ std::pair<double, double> normalized_difference(const Quaternion& qa, const Eige
   return {diff.cwiseQuotient(sd).cwiseAbs().maxCoeff(), rel.cwiseAbs().maxCoeff()};
 }
 
+// Every epoch of `a` equals `ref`'s: estimates within mean_tol σ, covariances within cov_tol
+// (relative to ref's σ_i σ_j).
+void expect_same_solution(const BatchResult& a, const BatchResult& ref, double mean_tol, double cov_tol) {
+  ASSERT_EQ(a.epochs.size(), ref.epochs.size());
+  for (std::size_t k = 0; k < a.epochs.size(); ++k) {
+    const BatchEpoch& x = a.epochs[k];
+    const BatchEpoch& y = ref.epochs[k];
+    ASSERT_EQ(x.t, y.t);
+    const auto [dm, dc] = normalized_difference(x.q_I_B, x.bias_B, x.P, y.q_I_B, y.bias_B, y.P);
+    EXPECT_LT(dm, mean_tol) << "epoch " << k;
+    EXPECT_LT(dc, cov_tol) << "epoch " << k;
+  }
+}
+
 struct Smoothed {
   std::vector<SmoothedEpoch> epochs;
   std::vector<SmoothedEpoch> at_gyro;
@@ -309,26 +323,12 @@ TEST(BatchSolver, SegmentsReduceToThePerEpochAndTheConstantModels) {
   const Problem p = make_problem(small_config(), 7, 2e-5);
   BatchOptions fine;
   fine.bias_segment_seconds = 1.5;  // epochs every 2 s
-  const BatchResult a = solve(p), b = solve(p, fine);
-  ASSERT_EQ(a.epochs.size(), b.epochs.size());
-  for (std::size_t k = 0; k < a.epochs.size(); ++k) {
-    const auto [dm, dc] = normalized_difference(b.epochs[k].q_I_B, b.epochs[k].bias_B, b.epochs[k].P,
-                                                a.epochs[k].q_I_B, a.epochs[k].bias_B, a.epochs[k].P);
-    EXPECT_LT(dm, 1e-12) << k;
-    EXPECT_LT(dc, 1e-12) << k;
-  }
+  expect_same_solution(solve(p, fine), solve(p), 1e-12, 1e-12);
   BatchOptions constant;
   constant.bias_model = BiasModel::constant;
   BatchOptions one;
   one.bias_segment_seconds = 1e6;
-  const BatchResult c = solve(p, constant), d = solve(p, one);
-  ASSERT_EQ(c.epochs.size(), d.epochs.size());
-  for (std::size_t k = 0; k < c.epochs.size(); ++k) {
-    const auto [dm, dc] = normalized_difference(d.epochs[k].q_I_B, d.epochs[k].bias_B, d.epochs[k].P,
-                                                c.epochs[k].q_I_B, c.epochs[k].bias_B, c.epochs[k].P);
-    EXPECT_LT(dm, 1e-4) << k;
-    EXPECT_LT(dc, 1e-6) << k;
-  }
+  expect_same_solution(solve(p, one), solve(p, constant), 1e-4, 1e-6);
 }
 
 // The bridge at gyro resolution for a piecewise-constant bias, against the batch solution itself
@@ -612,26 +612,14 @@ TEST(BatchSolver, SchurAndNormalCholeskyGiveTheSameSolution) {
   const Problem p = make_problem(small_config(), 12, 2e-5);
   BatchOptions o;
   o.linear_solver = LinearSolver::sparse_schur;
-  const BatchResult a = solve(p), b = solve(p, o);
-  for (std::size_t k = 0; k < a.epochs.size(); ++k) {
-    const auto [dm, dc] = normalized_difference(b.epochs[k].q_I_B, b.epochs[k].bias_B, b.epochs[k].P, a.epochs[k].q_I_B,
-                                                a.epochs[k].bias_B, a.epochs[k].P);
-    EXPECT_LT(dm, 1e-4);
-    EXPECT_LT(dc, 1e-6);
-  }
+  expect_same_solution(solve(p, o), solve(p), 1e-4, 1e-6);
 }
 
 TEST(BatchSolver, AutodiffResidualsGiveTheSameSolution) {
   const Problem p = make_problem(small_config(), 14, 2e-5);
   BatchOptions o;
   o.autodiff_residuals = true;
-  const BatchResult a = solve(p), b = solve(p, o);
-  for (std::size_t k = 0; k < a.epochs.size(); ++k) {
-    const auto [dm, dc] = normalized_difference(b.epochs[k].q_I_B, b.epochs[k].bias_B, b.epochs[k].P, a.epochs[k].q_I_B,
-                                                a.epochs[k].bias_B, a.epochs[k].P);
-    EXPECT_LT(dm, 1e-4);
-    EXPECT_LT(dc, 1e-6);
-  }
+  expect_same_solution(solve(p, o), solve(p), 1e-4, 1e-6);
 }
 
 TEST(BatchSolver, ReportsProgress) {
