@@ -2,10 +2,10 @@ add_test(NAME cli.help COMMAND hamilton_cli --help)
 add_test(NAME cli.no_subcommand_is_usage_error COMMAND hamilton_cli)
 set_tests_properties(cli.no_subcommand_is_usage_error PROPERTIES WILL_FAIL TRUE)
 
-# --- hamilton point -------------------------------------------------------------------------
-# hamilton_point_test(NAME EXIT_CODE REGEX ARGS...): runs `hamilton point ARGS...` and passes when
-# the exit code is EXIT_CODE and the combined stdout+stderr has a line matching the extended REGEX.
-function(hamilton_point_test name code regex)
+# hamilton_cli_test(NAME EXIT_CODE REGEX SUBCOMMAND ARGS...): runs `hamilton SUBCOMMAND ARGS...` and
+# passes when the exit code is EXIT_CODE and the combined stdout+stderr has a line matching the
+# extended REGEX.
+function(hamilton_cli_test name code regex subcommand)
   add_test(NAME ${name}
            COMMAND sh -c "re=$1
 code=$2
@@ -14,7 +14,12 @@ out=$(\"$@\" 2>&1)
 rc=$?
 printf '%s\\n' \"$out\"
 test \"$rc\" -eq \"$code\" && printf '%s\\n' \"$out\" | grep -Eq -e \"$re\""
-                   hamilton_point_test "${regex}" ${code} $<TARGET_FILE:hamilton_cli> point ${ARGN})
+                   ${name} "${regex}" ${code} $<TARGET_FILE:hamilton_cli> ${subcommand} ${ARGN})
+endfunction()
+
+# --- hamilton point -------------------------------------------------------------------------
+function(hamilton_point_test name code regex)
+  hamilton_cli_test(${name} ${code} "${regex}" point ${ARGN})
 endfunction()
 # Known answers, by hand: the default gimbal (az about x, then el about y, boresight z, identity
 # mounting) points at R_x(az) R_y(el) e_z = (sin el, -sin az cos el, cos az cos el); for az = 30 deg,
@@ -76,18 +81,8 @@ hamilton_point_test(cli.point.degenerate_gimbal 1 "hamilton point: error: .*para
                     --attitude 0,0,0,1 --target 1,0,0 --az-axis 0,1,0)
 
 # --- hamilton simulate ----------------------------------------------------------------------
-# hamilton_simulate_test(NAME EXIT_CODE REGEX ARGS...): runs `hamilton simulate ARGS...` and passes
-# when the exit code is EXIT_CODE and the combined output has a line matching the extended REGEX.
 function(hamilton_simulate_test name code regex)
-  add_test(NAME ${name}
-           COMMAND sh -c "re=$1
-code=$2
-shift 2
-out=$(\"$@\" 2>&1)
-rc=$?
-printf '%s\\n' \"$out\"
-test \"$rc\" -eq \"$code\" && printf '%s\\n' \"$out\" | grep -Eq -e \"$re\""
-                   hamilton_simulate_test "${regex}" ${code} $<TARGET_FILE:hamilton_cli> simulate ${ARGN})
+  hamilton_cli_test(${name} ${code} "${regex}" simulate ${ARGN})
 endfunction()
 set(HAMILTON_SIM_DIR ${CMAKE_CURRENT_BINARY_DIR}/simulate)
 file(MAKE_DIRECTORY ${HAMILTON_SIM_DIR})
