@@ -3,17 +3,22 @@
 #include <fmt/core.h>
 
 #include <cstdio>
+#include <utility>
 #include <unistd.h>
 
 namespace hamilton::cli {
 
-Progress::Progress(bool enabled) : enabled_(enabled && isatty(fileno(stderr)) != 0) {}
+Progress::Progress(bool enabled)
+    : Progress(enabled && isatty(fileno(stderr)) != 0, stderr, [] { return Clock::now(); }) {}
+
+Progress::Progress(bool enabled, std::FILE* out, std::function<Clock::time_point()> now)
+    : enabled_(enabled), out_(out), now_(std::move(now)) {}
 
 Progress::~Progress() { done(); }
 
 void Progress::update(std::string_view stage, double fraction) {
   if (!enabled_) return;
-  const auto now = std::chrono::steady_clock::now();
+  const auto now = now_();
   const std::string_view step = stage.substr(0, stage.find(':'));
   if (step != step_) {
     if (shown_) done();
@@ -27,18 +32,18 @@ void Progress::update(std::string_view stage, double fraction) {
   last_print_ = now;
   const double elapsed = std::chrono::duration<double>(now - stage_start_).count();
   if (fraction >= 0.0) {
-    fmt::print(stderr, "\r\033[K{}: {:5.1f}%  ({:.0f} s)", stage_, 100.0 * fraction, elapsed);
+    fmt::print(out_, "\r\033[K{}: {:5.1f}%  ({:.0f} s)", stage_, 100.0 * fraction, elapsed);
   } else {
-    fmt::print(stderr, "\r\033[K{}…  ({:.0f} s)", stage_, elapsed);
+    fmt::print(out_, "\r\033[K{}…  ({:.0f} s)", stage_, elapsed);
   }
-  std::fflush(stderr);
+  std::fflush(out_);
   shown_ = true;
 }
 
 void Progress::done() {
   if (!shown_) return;
-  fmt::print(stderr, "\r\033[K");
-  std::fflush(stderr);
+  fmt::print(out_, "\r\033[K");
+  std::fflush(out_);
   shown_ = false;
 }
 
