@@ -10,7 +10,6 @@
 #include "simulate_internal.hpp"
 
 #include <erfa.h>
-#include <fast_float/fast_float.h>
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
@@ -27,54 +26,6 @@ namespace hamilton {
 // =============================================================================================
 
 namespace {
-
-struct UtcFields {
-  int year = 0, month = 0, day = 0, hour = 0, minute = 0;
-  double second = 0.0;
-};
-
-std::optional<UtcFields> parse_utc(const std::string& s) {
-  auto digits = [&](std::size_t pos, std::size_t n, int& out) {
-    if (pos + n > s.size()) return false;
-    out = 0;
-    for (std::size_t i = pos; i < pos + n; ++i) {
-      if (s[i] < '0' || s[i] > '9') return false;
-      out = out * 10 + (s[i] - '0');
-    }
-    return true;
-  };
-  UtcFields f;
-  int whole_second = 0;
-  if (s.size() < 20 || !digits(0, 4, f.year) || s[4] != '-' || !digits(5, 2, f.month) || s[7] != '-' ||
-      !digits(8, 2, f.day) || s[10] != 'T' || !digits(11, 2, f.hour) || s[13] != ':' || !digits(14, 2, f.minute) ||
-      s[16] != ':' || !digits(17, 2, whole_second)) {
-    return std::nullopt;
-  }
-  std::size_t end = 19;
-  if (s[end] == '.') {
-    ++end;
-    const std::size_t first = end;
-    while (end < s.size() && s[end] >= '0' && s[end] <= '9') ++end;
-    if (end == first) return std::nullopt;
-  }
-  if (end + 1 != s.size() || s[end] != 'Z') return std::nullopt;
-  const char* b = s.data() + 17;
-  const auto r = fast_float::from_chars(b, s.data() + end, f.second);
-  if (r.ec != std::errc() || r.ptr != s.data() + end) return std::nullopt;
-  return f;
-}
-
-// TT Julian date of a UTC calendar time; nullopt when ERFA rejects it (bad day, bad leap second).
-std::optional<JulianDate> utc_to_tt(const UtcFields& f) {
-  double u1 = 0, u2 = 0, a1 = 0, a2 = 0, t1 = 0, t2 = 0;
-  // Status +1 only warns of a "dubious year" (outside the leap-second table); +2 and +3 mean the
-  // time is past the end of the day, i.e. second 60 on a day without a leap second.
-  const int status = eraDtf2d("UTC", f.year, f.month, f.day, f.hour, f.minute, f.second, &u1, &u2);
-  if (status < 0 || status >= 2) return std::nullopt;
-  if (eraUtctai(u1, u2, &a1, &a2) < 0) return std::nullopt;
-  if (eraTaitt(a1, a2, &t1, &t2) != 0) return std::nullopt;
-  return JulianDate{t1, t2};
-}
 
 JulianDate at_offset(const JulianDate& jd0, double t) { return {jd0.jd1, jd0.jd2 + t / 86400.0}; }
 
@@ -94,19 +45,19 @@ double angle_between(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
 }  // namespace
 
 namespace simulate_detail {
-bool valid_utc_epoch(const std::string& s) {
-  const auto f = parse_utc(s);
-  return f && utc_to_tt(*f).has_value();
+std::string utc_epoch_error(const std::string& s) {
+  try {
+    (void)Instant::from_utc_iso(s);
+    return {};
+  } catch (const TimeError& e) {
+    return e.what();
+  }
 }
 }  // namespace simulate_detail
 
-JulianDate epoch_tt(const std::string& utc) {
-  const auto f = parse_utc(utc);
-  if (!f) throw std::invalid_argument("epoch '" + utc + "' is not of the form YYYY-MM-DDThh:mm:ss[.fff]Z");
-  const auto jd = utc_to_tt(*f);
-  if (!jd) throw std::invalid_argument("epoch '" + utc + "' is not a valid UTC date and time");
-  return *jd;
-}
+// The one UTC parser of the project (earth_frames.hpp), so that the simulator, pointing and AEM
+// agree on what a UTC time is.
+JulianDate epoch_tt(const std::string& utc) { return Instant::from_utc_iso(utc).tt(); }
 
 Eigen::Vector3d sun_direction_I(const JulianDate& jd) { return sun_from_earth_m(jd).normalized(); }
 

@@ -5,8 +5,8 @@
 
 namespace hamilton::simulate_detail {
 
-/// True when `s` has the form YYYY-MM-DDThh:mm:ss[.f+]Z and names a valid calendar date and time
-/// (second 60 allowed: UTC leap second).
-bool valid_utc_epoch(const std::string& s);
+/// Empty when `s` is a UTC time Instant::from_utc_iso accepts (YYYY-MM-DDThh:mm:ss[.f…]Z, a valid
+/// date and time, second 60 only where ERFA's table has a leap second); otherwise the reason.
+std::string utc_epoch_error(const std::string& s);
 
 }  // namespace hamilton::simulate_detail

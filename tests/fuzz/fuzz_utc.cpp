@@ -1,11 +1,11 @@
-// libFuzzer target: arbitrary bytes as a UTC time string, given to the three parsers that read one
-// (hamilton::Instant::from_utc_iso for pointing, ccsds::parse_time for AEM, epoch_tt for the
-// simulator's scenario epoch). Each must reject bad text with its documented exception and
-// nothing else; and where two of them accept the same text they must agree on the instant (TT)
-// to 10 µs — the parsers were written separately, so this is a differential test.
+// libFuzzer target: arbitrary bytes as a UTC time string, given to the two parsers that read one
+// (hamilton::Instant::from_utc_iso for pointing and the simulator's scenario epoch, and
+// ccsds::parse_time for AEM, which also reads day-of-year forms and other time systems). Each must
+// reject bad text with its documented exception and nothing else; and where both accept the same
+// text they must agree on the instant (TT) to 10 µs — the parsers were written separately, so
+// this is a differential test.
 #include <hamilton/datasets/aem.hpp>
 #include <hamilton/datasets/earth_frames.hpp>
-#include <hamilton/datasets/simulate.hpp>
 
 #include <cmath>
 #include <cstddef>
@@ -25,7 +25,7 @@ double seconds_apart(const hamilton::JulianDate& a, const hamilton::JulianDate& 
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   const std::string text(reinterpret_cast<const char*>(data), size);
-  std::optional<hamilton::JulianDate> iso, ccsds, sim;
+  std::optional<hamilton::JulianDate> iso, ccsds;
   try {
     iso = hamilton::Instant::from_utc_iso(text).tt();
   } catch (const hamilton::TimeError&) {
@@ -35,13 +35,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     ccsds = hamilton::JulianDate{t.jd1, t.jd2 + 32.184 / 86400.0};
   } catch (const std::invalid_argument&) {
   }
-  try {
-    sim = hamilton::epoch_tt(text);
-  } catch (const std::invalid_argument&) {
-  }
   const double tolerance = 1e-5;  // [s]
   if (iso && ccsds && !(std::abs(seconds_apart(*iso, *ccsds)) <= tolerance)) __builtin_trap();
-  if (iso && sim && !(std::abs(seconds_apart(*iso, *sim)) <= tolerance)) __builtin_trap();
-  if (ccsds && sim && !(std::abs(seconds_apart(*ccsds, *sim)) <= tolerance)) __builtin_trap();
   return 0;
 }

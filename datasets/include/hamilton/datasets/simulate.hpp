@@ -195,9 +195,9 @@ std::string format_scenario(const Scenario& scenario);
 // Time and the Sun
 // =============================================================================================
 
-/// The epoch as a two-part Julian date in TT (ERFA: eraDtf2d, eraUtctai, eraTaitt).
-/// Throws std::invalid_argument for a string not of the form above or an invalid date.
-/// (JulianDate is the one of earth_frames.hpp.)
+/// The epoch as a two-part Julian date in TT: Instant::from_utc_iso(utc).tt() (earth_frames.hpp:
+/// YYYY-MM-DDThh:mm:ss[.f…]Z, years 1972–9999, leap seconds where ERFA's table has them).
+/// Throws TimeError (a std::invalid_argument) saying what is wrong.
 JulianDate epoch_tt(const std::string& utc);
 
 /// Unit vector from the Earth's centre to the Sun in ICRF at `jd` (TT, taken as TDB), from ERFA's
