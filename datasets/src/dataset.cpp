@@ -1,6 +1,7 @@
 #include <hamilton/datasets/dataset.hpp>
 
 #include "json_lines.hpp"
+#include <hamilton/datasets/earth_frames.hpp>
 #include <hamilton/datasets/error.hpp>
 
 #include <fmt/format.h>
@@ -138,38 +139,15 @@ class Checker {
   const std::map<std::string, std::size_t>& lines_;
 };
 
-bool valid_epoch(const std::string& s) {
-  // YYYY-MM-DDThh:mm:ss[.f+]Z
-  auto digits = [&](std::size_t pos, std::size_t n, int& out) {
-    if (pos + n > s.size()) return false;
-    out = 0;
-    for (std::size_t i = pos; i < pos + n; ++i) {
-      if (s[i] < '0' || s[i] > '9') return false;
-      out = out * 10 + (s[i] - '0');
-    }
-    return true;
-  };
-  int year = 0, month = 0, day = 0, hour = 0, minute = 0, second = 0;
-  if (s.size() < 20) return false;
-  if (!digits(0, 4, year) || s[4] != '-' || !digits(5, 2, month) || s[7] != '-' || !digits(8, 2, day) ||
-      s[10] != 'T' || !digits(11, 2, hour) || s[13] != ':' || !digits(14, 2, minute) || s[16] != ':' ||
-      !digits(17, 2, second)) {
-    return false;
+// Empty when `s` is a UTC time of the project's one ISO form (Instant::from_utc_iso: calendar and
+// leap seconds checked by ERFA), else the reason.
+std::string epoch_error(const std::string& s) {
+  try {
+    (void)Instant::from_utc_iso(s);
+    return {};
+  } catch (const TimeError& e) {
+    return e.what();
   }
-  std::size_t pos = 19;
-  if (s[pos] == '.') {
-    ++pos;
-    const std::size_t start = pos;
-    while (pos < s.size() && s[pos] >= '0' && s[pos] <= '9') ++pos;
-    if (pos == start) return false;
-  }
-  if (pos + 1 != s.size() || s[pos] != 'Z') return false;
-  static constexpr int kDays[] = {31, 28, 31, 30, 31, 30, 31, 31, 30, 31, 30, 31};
-  if (month < 1 || month > 12) return false;
-  const bool leap = (year % 4 == 0 && year % 100 != 0) || year % 400 == 0;
-  const int days = kDays[month - 1] + (month == 2 && leap ? 1 : 0);
-  // Second 60 exists in UTC (leap second).
-  return day >= 1 && day <= days && hour <= 23 && minute <= 59 && second <= 60;
 }
 
 DatasetInfo check_document(const json& root, const Checker& c) {
@@ -187,9 +165,7 @@ DatasetInfo check_document(const json& root, const Checker& c) {
   info.name = c.string(c.get(doc, "name"));
   const Node epoch = c.get(doc, "epoch");
   info.epoch = c.string(epoch);
-  if (!valid_epoch(info.epoch)) {
-    c.fail(epoch, fmt::format("{} is not a UTC time of the form YYYY-MM-DDThh:mm:ss[.fff]Z", csv::quote(info.epoch)));
-  }
+  if (const std::string why = epoch_error(info.epoch); !why.empty()) c.fail(epoch, why);
   const Node frame = c.get(doc, "reference_frame");
   info.reference_frame = c.string(frame);
   if (info.reference_frame.empty()) c.fail(frame, "empty reference frame name");

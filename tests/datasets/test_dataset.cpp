@@ -857,8 +857,12 @@ TEST(DatasetJson, BadContentNamesTheLine) {
   EXPECT_TRUE(fails(replaced(j, "\"star_trackers\": [\n    { \"id\": \"st1\", \"q_body_sensor\": [0, 0, 0, 1], \"sigma\": 2.9e-5 }\n  ]",
                              "\"star_trackers\": [\n  ]"),
                     "dataset.json:13: ", "at least one star tracker"));
-  EXPECT_TRUE(fails(replaced(j, "2026-03-20T00:00:00Z", "2026-02-30T00:00:00Z"), "dataset.json:4: ", "epoch"));
-  EXPECT_TRUE(fails(replaced(j, "2026-03-20T00:00:00Z", "2026-03-20 00:00:00"), "dataset.json:4: ", "not a UTC time"));
+  EXPECT_TRUE(fails(replaced(j, "2026-03-20T00:00:00Z", "2026-02-30T00:00:00Z"), "dataset.json:4: ",
+                    "epoch: invalid UTC time \"2026-02-30T00:00:00Z\": day 30 does not exist in 2026-02"));
+  EXPECT_TRUE(fails(replaced(j, "2026-03-20T00:00:00Z", "2026-03-20 00:00:00"), "dataset.json:4: ",
+                    "expected YYYY-MM-DDThh:mm:ssZ"));
+  // Second 60 only where UTC has a leap second (ERFA's table).
+  EXPECT_TRUE(fails(replaced(j, "2026-03-20T00:00:00Z", "2026-06-30T23:59:60Z"), "dataset.json:4: ", "leap second"));
   EXPECT_NO_THROW((void)parse_dataset_info(replaced(j, "2026-03-20T00:00:00Z", "2016-12-31T23:59:60.25Z")));
   EXPECT_TRUE(fails(replaced(j, "\"file\": \"truth.csv\"", "\"file\": \"gyro.csv\""), "dataset.json:17: ",
                     "file \"gyro.csv\" is also used by gyro.file"));
