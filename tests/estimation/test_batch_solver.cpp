@@ -28,6 +28,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <numbers>
 #include <cstdio>
 #include <memory>
 #include <random>
@@ -476,6 +477,30 @@ TEST(BatchSolver, ConvergesToTheSameSolutionFromAnyAttitudeAndEitherInitializati
   }
 }
 
+// A wrong a-priori attitude with a covariance that admits it, 10° off or anywhere on SO(3) (up to
+// 180°): the MEKF pass corrects it or re-initializes, and the batch solution is the one started
+// from QUEST.
+TEST(BatchSolver, AnyAPrioriAttitudeGivesTheSameSolution) {
+  testing::Rng rng(58);
+  for (int m = 0; m < 12; ++m) {
+    SimConfig c = small_config();
+    c.duration = 60;
+    c.q0_I_B = rng.rotation();
+    const Problem p = make_problem(c, 500 + static_cast<unsigned>(m), 2e-5);
+    BatchOptions o;
+    if (m % 2 == 0) {  // anywhere, up to 180° off (the filter's consistency test re-initializes)
+      o.initial_attitude = AttitudePrior{rng.rotation(), std::pow(std::numbers::pi / 2, 2) * Eigen::Matrix3d::Identity()};
+    } else {  // 10° off with a 20° σ (the stars correct it)
+      const Quaternion off = c.q0_I_B * Exp(Eigen::Vector3d(rng.unit_vector() * (10.0 * std::numbers::pi / 180)));
+      o.initial_attitude = AttitudePrior{off, std::pow(20.0 * std::numbers::pi / 180, 2) * Eigen::Matrix3d::Identity()};
+    }
+    const BatchResult from_prior = solve(p, o);
+    EXPECT_TRUE(from_prior.converged) << "run " << m << ": " << from_prior.termination;
+    SCOPED_TRACE(m);
+    expect_same_solution(from_prior, solve(p), 1e-3, 1e-3);
+  }
+}
+
 TEST(BatchSolver, LargeBiasIsRepreintegratedAndRecovered) {
   SimConfig c = small_config();
   c.duration = 100;
@@ -657,6 +682,12 @@ TEST(BatchSolver, RejectsUnusableInputWithBatchError) {
   o = {};
   o.window_seconds = 10;
   o.window_overlap_seconds = 20;
+  EXPECT_THROW(solve(p, o), BatchError);
+  o = {};
+  o.initial_attitude = AttitudePrior{Quaternion::identity(), -Eigen::Matrix3d::Identity()};
+  EXPECT_THROW(solve(p, o), BatchError);
+  o.initial_attitude->P_att = Eigen::Matrix3d::Identity();
+  o.initialization = Initialization::quest_chain;
   EXPECT_THROW(solve(p, o), BatchError);
   o = {};
   o.bias_segment_seconds = -1.0;

@@ -8,6 +8,7 @@
 #include <hamilton/estimation/mekf.hpp>
 #include <hamilton/estimation/wahba.hpp>
 
+#include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
 
 #include <algorithm>
@@ -47,6 +48,14 @@ void validate(const GyroModel& gyro, std::span<const StarTracker> trackers, std:
   }
   if (o.bias_segment_seconds > 0.0 && o.bias_model != BiasModel::random_walk) {
     fail("bias_segment_seconds applies to the random-walk bias model only");
+  }
+  if (o.initial_attitude) {
+    if (o.initialization != Initialization::mekf) fail("initial_attitude needs Initialization::mekf");
+    if (!o.initial_attitude->q_I_B.is_unit(1e-9)) fail("initial_attitude.q_I_B must be a unit quaternion");
+    const Eigen::Matrix3d& P = o.initial_attitude->P_att;
+    if (!P.allFinite() || !P.isApprox(P.transpose(), 1e-9) || Eigen::LLT<Eigen::Matrix3d>(P).info() != Eigen::Success) {
+      fail("initial_attitude.P_att must be finite, symmetric and positive definite");
+    }
   }
   if (!finite_positive(o.repreintegration_threshold)) fail("repreintegration_threshold must be finite and > 0");
   if (!finite_positive(o.function_tolerance)) fail("function_tolerance must be finite and > 0");
@@ -252,7 +261,8 @@ namespace detail {
 
 InitialGuess initialize(const GyroModel& gyro, std::span<const StarTracker> trackers,
                         std::span<const GyroSample> samples, std::span<const StarExposure* const> exposures,
-                        const PreparedData& data, const BatchOptions& options, double bias_sigma) {
+                        const PreparedData& data, const BatchOptions& options, double bias_sigma,
+                        const AttitudePrior* prior) {
   const std::size_t N = data.t.size();
   std::vector<std::optional<Quaternion>> q(N);
   std::vector<std::optional<Eigen::Vector3d>> b(N);
@@ -263,6 +273,7 @@ InitialGuess initialize(const GyroModel& gyro, std::span<const StarTracker> trac
     p.gyro.bias_sigma = bias_sigma;
     p.trackers.assign(trackers.begin(), trackers.end());
     Mekf filter(p);
+    if (prior) filter.initialize(data.t.front(), prior->q_I_B, prior->P_att);
     std::size_t ie = 0;
     std::size_t k = 0;
     auto drain = [&]() {
@@ -429,7 +440,8 @@ BatchResult solve_batch(const GyroModel& gyro, std::span<const StarTracker> trac
       options.progress(p);
     }
     const auto ti = Clock::now();
-    detail::InitialGuess guess = detail::initialize(gyro, trackers, range, part, data, options, bias_sigma);
+    const AttitudePrior* prior = w == 0 && options.initial_attitude ? &*options.initial_attitude : nullptr;
+    detail::InitialGuess guess = detail::initialize(gyro, trackers, range, part, data, options, bias_sigma, prior);
     result.timings.initialization += std::chrono::duration<double>(Clock::now() - ti).count();
 
     WindowOut& o = outs[w];

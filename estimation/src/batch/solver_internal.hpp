@@ -36,12 +36,14 @@ struct InitialGuess {
   std::vector<Eigen::Vector3d> b;  // size = PreparedData::segment_begin.size()
 };
 
-/// Initialization of one window (solver_init.cpp). `exposures` are the window's exposures in time
-/// order (valid trackers). Never throws for bad data: epochs that cannot be initialized are
-/// propagated with the gyro from their neighbours.
+/// Initialization of one window (solver.cpp). `exposures` are the window's exposures in time
+/// order (valid trackers); `prior`, if given, starts the MEKF pass at the window's first epoch.
+/// Never throws for bad data: epochs that cannot be initialized are propagated with the gyro from
+/// their neighbours.
 InitialGuess initialize(const GyroModel& gyro, std::span<const StarTracker> trackers,
                         std::span<const GyroSample> samples, std::span<const StarExposure* const> exposures,
-                        const PreparedData& data, const BatchOptions& options, double bias_sigma);
+                        const PreparedData& data, const BatchOptions& options, double bias_sigma,
+                        const AttitudePrior* prior);
 
 /// Solves one window (solver_window.cpp): passes, editing, covariance. result.epochs/cross/edits
 /// and the statistics are filled; timings.assembly/solve/covariance are accumulated.

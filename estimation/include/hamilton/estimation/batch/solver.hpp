@@ -44,6 +44,7 @@
 
 #include <cstddef>
 #include <functional>
+#include <optional>
 #include <span>
 #include <stdexcept>
 #include <string>
@@ -77,6 +78,16 @@ enum class Initialization {
   mekf,         ///< the MEKF forward pass (hamilton::Mekf with gating) at every epoch (default)
   quest_chain,  ///< QUEST on the stars of every epoch; epochs without a usable QUEST solution are
                 ///< propagated with the gyro from the nearest epoch that has one; bias = prior mean
+};
+
+/// An a-priori attitude for the MEKF initialization (e.g. the on-board solution from telemetry):
+/// the forward pass starts from it at the first exposure instead of from QUEST. A wrong prior
+/// with a covariance that admits it is corrected by the stars or detected by the filter's
+/// consistency test and re-initialized (docs/estimators.md); either way the batch solution is the
+/// same. q_I_B must be unit; P_att [rad²] symmetric positive definite (body-frame δθ).
+struct AttitudePrior {
+  Quaternion q_I_B = Quaternion::identity();
+  Eigen::Matrix3d P_att = Eigen::Matrix3d::Identity();
 };
 
 /// Sparse linear solver used inside Levenberg–Marquardt (see docs/batch.md for measurements).
@@ -127,6 +138,9 @@ struct BatchOptions {
   int max_edit_passes = 10;
   /// Initialization method. Default mekf.
   Initialization initialization = Initialization::mekf;
+  /// With Initialization::mekf: start the forward pass of the first window from this attitude at
+  /// its first exposure time (later windows start from QUEST). Empty (default): QUEST.
+  std::optional<AttitudePrior> initial_attitude;
   /// Window length [s]; 0 (default) solves all data in one window. Must be 0 or > the overlap.
   double window_seconds = 0.0;
   /// Overlap of consecutive windows [s] (≥ 0); the joins are blended across it. Default 600 s.
