@@ -1,6 +1,7 @@
 add_library(hamilton_estimation STATIC
   src/models.cpp
   src/mekf.cpp
+  src/mekf_propagation.cpp
   src/smoother.cpp
   src/wahba.cpp
 )

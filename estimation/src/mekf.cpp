@@ -67,6 +67,11 @@ bool is_unit_vector(const Eigen::Vector3d& v) {
 
 bool is_unit_quaternion(const Quaternion& q) { return q.xyzw().allFinite() && q.is_unit(kUnitTolerance); }
 
+// True when the bottom rows of Φ are exactly [0 I], the form of every product of transitions.
+bool bottom_rows_are_0_I(const Matrix6d& Phi) {
+  return (Phi.bottomRows<3>().array() == Matrix6d::Identity().bottomRows<3>().array()).all();
+}
+
 void symmetrize(Matrix6d& P) { P = 0.5 * (P + P.transpose()).eval(); }
 
 double max_eigenvalue(const Eigen::Matrix3d& A) {
@@ -174,12 +179,19 @@ Mekf::Mekf(MekfParameters parameters) : params_(std::move(parameters)) {
   coeffs_.star_gate = chi_square_quantile(p.star_gate_probability, 2);
   coeffs_.attitude_gate = chi_square_quantile(p.attitude_gate_probability, 3);
   coeffs_.bias_sigma = p.gyro.bias_sigma.value_or(p.default_bias_sigma);
+  coeffs_.R_B_G = to_rotation_matrix(p.gyro.q_B_G);
   coeffs_.exposure_gate.assign(kGateTable + 1, 0.0);
   coeffs_.consistency.assign(kGateTable + 1, 0.0);
   for (std::size_t n = 1; n <= kGateTable; ++n) {
     coeffs_.exposure_gate[n] = chi_square_quantile(p.exposure_gate_probability, static_cast<int>(2 * n));
     if (n >= 2) coeffs_.consistency[n] = chi_square_quantile(p.consistency_probability, static_cast<int>(2 * n - 3));
   }
+}
+
+MekfState Mekf::state() const {
+  MekfState s = state_;
+  s.Phi_since_epoch = phi_T_.transpose();
+  return s;
 }
 
 void Mekf::set_state(const MekfState& s) {
@@ -191,6 +203,8 @@ void Mekf::set_state(const MekfState& s) {
     if (!s.Phi_since_epoch.allFinite()) throw MekfError("Mekf::set_state: Phi_since_epoch must be finite");
   }
   state_ = s;  // not renormalized: a resumed run must reproduce the original bit for bit
+  phi_T_ = s.Phi_since_epoch.transpose();
+  phi_bottom_is_0_I_ = bottom_rows_are_0_I(s.Phi_since_epoch);
   t_last_gyro_ = s.t;
   coning_.clear();
   queue_.clear();
@@ -336,38 +350,7 @@ void Mekf::process_queue_until(double t, const Eigen::Vector3d& omega_G) {
   }
 }
 
-void Mekf::propagate_to(double t, const Eigen::Vector3d& omega_G) {
-  const double dt = t - t_last_gyro_;
-  t_last_gyro_ = t;
-  if (state_.status != MekfStatus::initialized) {
-    state_.t = t;
-    return;
-  }
-  if (!(dt > 0.0)) return;
-  const Eigen::Vector3d omega_hat_B = rotate(params_.gyro.q_B_G, omega_G) - state_.bias_B;
-  if (params_.samples_per_step == 1) {
-    state_.q_I_B = propagate(state_.q_I_B, omega_hat_B, dt);
-    covariance_step(omega_hat_B, dt);
-    state_.t = t;
-    emit_gyro_epoch();
-    return;
-  }
-  coning_.add(omega_hat_B, dt);
-  if (coning_.sample_count() >= params_.samples_per_step) flush_step();
-}
-
-void Mekf::flush_step() {
-  if (coning_.sample_count() == 0) return;
-  const double T = coning_.elapsed();
-  const Eigen::Vector3d phi = coning_.rotation_vector();
-  state_.q_I_B = (state_.q_I_B * Exp(phi)).normalized();
-  // Over the step the error dynamics see the mean corrected rate φ/T (exact when the rate is
-  // constant; the coning terms are second order in the rotation over the step).
-  covariance_step(phi / T, T);
-  state_.t = t_last_gyro_;
-  coning_.reset();
-  emit_gyro_epoch();
-}
+// propagate_to(), flush_step() and covariance_step() are in mekf_propagation.cpp.
 
 // Logs every measurement of a queued entry that can no longer be processed.
 void Mekf::reject_pending(const Pending& p, Verdict verdict) {
@@ -386,47 +369,6 @@ void Mekf::reject_pending(const Pending& p, Verdict verdict) {
     rec.tracker = p.attitude->tracker;
     rec.dof = 3;
     log_rejection(rec, nullptr);
-  }
-}
-
-void Mekf::covariance_step(const Eigen::Vector3d& omega_hat_B, double dt) {
-  const ErrorTransition tr = gyro_error_transition(omega_hat_B, dt, params_.gyro.arw, params_.gyro.rrw);
-  // This runs once per gyro sample, so it uses the structure Φ = [[A, B], [0, I]] of every
-  // transition gyro_error_transition() returns: the same Φ P Φᵀ + Q_d and Φ·Φ_since_epoch in
-  // exact arithmetic with half the multiplications of the dense 6×6 products. P is symmetric
-  // here (every update and step symmetrizes it; set_state() accepts only symmetric P to 1e-9),
-  // so with M = [A B] the attitude rows of Φ P are (P Mᵀ)ᵀ; that 6×3 product runs down columns of
-  // six rows, which Eigen vectorizes (3×3 blocks do not fill its packets evenly).
-  Eigen::Matrix<double, 6, 3> Mt;
-  Mt.topRows<3>() = tr.Phi.topLeftCorner<3, 3>().transpose();
-  Mt.bottomRows<3>() = tr.Phi.topRightCorner<3, 3>().transpose();
-  Matrix6d& P = state_.P;
-  const Eigen::Matrix<double, 6, 3> Z = P * Mt;  // (M P)ᵀ = [Xᵀ; Yᵀ]
-  const Eigen::Matrix3d N11 = Mt.transpose() * Z + tr.Q.topLeftCorner<3, 3>();
-  const Eigen::Matrix3d N21 = Z.bottomRows<3>() + tr.Q.bottomLeftCorner<3, 3>();
-  const Eigen::Matrix3d N22 = P.bottomRightCorner<3, 3>() + tr.Q.bottomRightCorner<3, 3>();
-  P.topLeftCorner<3, 3>() = 0.5 * (N11 + N11.transpose());
-  P.bottomLeftCorner<3, 3>() = N21;
-  P.topRightCorner<3, 3>() = N21.transpose();
-  P.bottomRightCorner<3, 3>() = 0.5 * (N22 + N22.transpose());
-  // Only the attitude rows of Φ·Φ_since_epoch differ from Φ_since_epoch. A product of such
-  // transitions keeps the bottom rows [0 I], and then those rows are [A F₁₁, A F₁₂ + B] exactly;
-  // the general form remains for a Φ_since_epoch given to set_state().
-  Matrix6d& F = state_.Phi_since_epoch;
-  const auto& A = tr.Phi.topLeftCorner<3, 3>();
-  const auto& B = tr.Phi.topRightCorner<3, 3>();
-  bool bottom_is_0_I = true;
-  for (int r = 3; r < 6; ++r) {
-    for (int c = 0; c < 6; ++c) bottom_is_0_I = bottom_is_0_I && F(r, c) == (r == c ? 1.0 : 0.0);
-  }
-  if (bottom_is_0_I) {
-    const Eigen::Matrix3d F11 = A * F.topLeftCorner<3, 3>();
-    const Eigen::Matrix3d F12 = A * F.topRightCorner<3, 3>() + B;
-    F.topLeftCorner<3, 3>() = F11;
-    F.topRightCorner<3, 3>() = F12;
-  } else {
-    const Eigen::Matrix<double, 3, 6> top = A * F.topRows<3>() + B * F.bottomRows<3>();
-    F.topRows<3>() = top;
   }
 }
 
@@ -657,7 +599,7 @@ void Mekf::process_group(const std::vector<Pending>& group) {
     epoch.q_pred_I_B = canonical(state_.q_I_B);
     epoch.bias_pred_B = state_.bias_B;
     epoch.P_pred = state_.P;
-    epoch.Phi = state_.Phi_since_epoch;
+    epoch.Phi = phi_T_.transpose();
     epoch.linked = state_.has_epoch;
 
     // λ_max ≤ trace for a positive semi-definite block: when even the trace is below the limit
@@ -788,7 +730,8 @@ void Mekf::process_group(const std::vector<Pending>& group) {
   }
 
   state_.has_epoch = true;
-  state_.Phi_since_epoch.setIdentity();
+  phi_T_.setIdentity();
+  phi_bottom_is_0_I_ = true;
   epoch.q_I_B = canonical(state_.q_I_B);
   epoch.bias_B = state_.bias_B;
   epoch.P = state_.P;

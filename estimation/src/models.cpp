@@ -7,7 +7,8 @@
 
 namespace hamilton {
 
-ErrorTransition gyro_error_transition(const Eigen::Vector3d& omega_hat_B, double dt, double arw, double rrw) {
+ErrorTransitionBlocks gyro_error_transition_blocks(const Eigen::Vector3d& omega_hat_B, double dt, double arw,
+                                                   double rrw) {
   // This runs once per gyro sample in the MEKF, so every coefficient comes from one angle and at
   // most one sincos. With u = |ω̂|Δt, W = [ω̂]× and [φ]× = Δt W:
   //   Exp(φ)ᵀ as a matrix = I − s [φ]× + a [φ]×²,  J_r(φ) = I − a [φ]× + b [φ]×²,
@@ -45,21 +46,30 @@ ErrorTransition gyro_error_transition(const Eigen::Vector3d& omega_hat_B, double
   const double c1 = b * dt3;
   const Eigen::Matrix3d I = Eigen::Matrix3d::Identity();
 
-  ErrorTransition out;
-  out.Phi.setIdentity();
-  out.Phi.topLeftCorner<3, 3>() = I - (s * dt) * W + (a * dt2) * W2;
-  out.Phi.topRightCorner<3, 3>() = -dt * (I - (a * dt) * W + (b * dt2) * W2);
+  ErrorTransitionBlocks out;
+  out.A = I - (s * dt) * W + (a * dt2) * W2;
+  out.B = -dt * (I - (a * dt) * W + (b * dt2) * W2);
 
   // Q_11 = σ_v² Δt I + σ_u² (Δt³/3 I + k W²),  Q_12 = −σ_u² (Δt²/2 I − c1 W + c2 W²),  Q_22 = σ_u² Δt I.
   const double sv2 = arw * arw, su2 = rrw * rrw;
-  Eigen::Matrix3d Q11 = (su2 * k) * W2;
-  Q11.diagonal().array() += sv2 * dt + su2 * dt3 / 3;
-  Eigen::Matrix3d Q12 = (su2 * c1) * W - (su2 * c2) * W2;
-  Q12.diagonal().array() -= su2 * 0.5 * dt2;
-  out.Q.topLeftCorner<3, 3>() = Q11;
-  out.Q.topRightCorner<3, 3>() = Q12;
-  out.Q.bottomLeftCorner<3, 3>() = Q12.transpose();
-  out.Q.bottomRightCorner<3, 3>() = (su2 * dt) * I;
+  out.Q11 = (su2 * k) * W2;
+  out.Q11.diagonal().array() += sv2 * dt + su2 * dt3 / 3;
+  out.Q12 = (su2 * c1) * W - (su2 * c2) * W2;
+  out.Q12.diagonal().array() -= su2 * 0.5 * dt2;
+  out.q22 = su2 * dt;
+  return out;
+}
+
+ErrorTransition gyro_error_transition(const Eigen::Vector3d& omega_hat_B, double dt, double arw, double rrw) {
+  const ErrorTransitionBlocks blocks = gyro_error_transition_blocks(omega_hat_B, dt, arw, rrw);
+  ErrorTransition out;
+  out.Phi.setIdentity();
+  out.Phi.topLeftCorner<3, 3>() = blocks.A;
+  out.Phi.topRightCorner<3, 3>() = blocks.B;
+  out.Q.topLeftCorner<3, 3>() = blocks.Q11;
+  out.Q.topRightCorner<3, 3>() = blocks.Q12;
+  out.Q.bottomLeftCorner<3, 3>() = blocks.Q12.transpose();
+  out.Q.bottomRightCorner<3, 3>() = blocks.q22 * Eigen::Matrix3d::Identity();
   return out;
 }
 

@@ -514,6 +514,74 @@ TEST(MekfTiming, ConingGroupsEqualExactStepsAtConstantRate) {
 }
 
 // ---------------------------------------------------------------------------------------------
+// Propagation against the dense textbook products
+// ---------------------------------------------------------------------------------------------
+// The covariance step uses the block structure of Φ and Q_d, keeps Φ_since_epoch transposed and
+// applies the gyro mounting as a matrix: the result must be P ← Φ P Φᵀ + Q_d, F ← Φ F and
+// q ← q ⊗ Exp(ω̂ Δt) with the dense 6×6 matrices of gyro_error_transition() and ω̂ from the
+// mounting quaternion, to rounding. Both forms of Φ_since_epoch are covered: bottom rows [0 I]
+// (every product of transitions) and a general one given to set_state().
+TEST(MekfPropagation, EqualsTheDenseProductsForAnyPAndPhiSinceEpoch) {
+  testing::Rng rng(71);
+  MekfParameters p;
+  p.gyro.arw = 2e-5;
+  p.gyro.rrw = 3e-8;
+  p.gyro.q_B_G = rng.rotation();
+  p.output_gyro_samples = true;
+  for (const bool general_phi : {false, true}) {
+    Mekf f(p);
+    MekfState s;
+    s.status = MekfStatus::initialized;
+    s.q_I_B = rng.rotation();
+    s.bias_B = rng.gaussian(1e-3);
+    Matrix6d L = Matrix6d::Zero();
+    for (int j = 0; j < 6; ++j) {
+      for (int i = j; i < 6; ++i) L(i, j) = rng.uniform(-1.0, 1.0) * (i == j ? 1e-3 : 3e-4);
+    }
+    s.P = L * L.transpose();  // full cross-covariances
+    if (general_phi) {
+      for (int i = 0; i < 36; ++i) s.Phi_since_epoch(i) = rng.uniform(-1.0, 1.0);
+    }
+    f.set_state(s);
+    Quaternion q = s.q_I_B;
+    Matrix6d P = s.P, F = s.Phi_since_epoch;
+    double t = 0.0;
+    for (int k = 1; k <= 400; ++k) {
+      // Rates from 1e-4 to 1 rad/s and steps of 0.01–1 s: both branches of the transition.
+      const Eigen::Vector3d omega_G = rng.unit_vector() * std::pow(10.0, rng.uniform(-4, 0));
+      const double dt = std::pow(10.0, rng.uniform(-2, 0));
+      t += dt;
+      ASSERT_EQ(f.add_gyro(GyroSample{t, omega_G}), InputStatus::processed);
+      const Eigen::Vector3d omega_hat_B = rotate(p.gyro.q_B_G, omega_G) - s.bias_B;
+      const ErrorTransition tr = gyro_error_transition(omega_hat_B, dt, p.gyro.arw, p.gyro.rrw);
+      q = propagate(q, omega_hat_B, dt);
+      P = tr.Phi * P * tr.Phi.transpose() + tr.Q;
+      F = tr.Phi * F;
+      const MekfState now = f.state();
+      EXPECT_TRUE(testing::SameRotation(now.q_I_B, q, 1e-13)) << k;
+      EXPECT_EQ(now.bias_B, s.bias_B);
+      EXPECT_LT((now.P - P).cwiseAbs().maxCoeff(), 1e-12 * P.cwiseAbs().maxCoeff()) << k;
+      EXPECT_EQ(now.P, now.P.transpose());
+      EXPECT_LT((now.Phi_since_epoch - F).cwiseAbs().maxCoeff(), 1e-12 * F.cwiseAbs().maxCoeff()) << k;
+      if (!general_phi) {
+        EXPECT_EQ(now.Phi_since_epoch.bottomRows<3>(), Matrix6d::Identity().bottomRows<3>());
+      }
+    }
+    const std::vector<MekfEpoch> epochs = f.take_epochs();
+    ASSERT_EQ(epochs.size(), 400u);
+    EXPECT_EQ(epochs.back().P, f.state().P);
+    // Resuming from state() continues with the same Φ_since_epoch, bit for bit.
+    Mekf g(p);
+    g.set_state(f.state());
+    const GyroSample next{t + 0.1, Eigen::Vector3d(0.01, -0.02, 0.03)};
+    f.add_gyro(next);
+    g.add_gyro(next);
+    EXPECT_EQ(f.state().Phi_since_epoch, g.state().Phi_since_epoch);
+    EXPECT_EQ(f.state().P, g.state().P);
+  }
+}
+
+// ---------------------------------------------------------------------------------------------
 // State get/set
 // ---------------------------------------------------------------------------------------------
 TEST(MekfState, ResumeFromAStoredStateGivesIdenticalResults) {

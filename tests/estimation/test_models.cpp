@@ -81,6 +81,32 @@ TEST(GyroErrorTransition, IsTheJacobianOfTheNonlinearPropagation) {
   }
 }
 
+// The lean form is the full one, bit for bit, and the full one has the documented block structure.
+TEST(GyroErrorTransition, BlocksAreExactlyThoseOfTheFullTransition) {
+  Rng rng(54);
+  for (int n = 0; n < 2000; ++n) {
+    // Both branches (series below u² = 1e-4, closed form above), zero rate and zero interval.
+    Eigen::Vector3d w = Eigen::Vector3d::Zero();
+    if (n % 50 != 0) w = rng.unit_vector() * std::pow(10.0, rng.uniform(-9, 0));
+    const double dt = n % 37 == 0 ? 0.0 : std::pow(10.0, rng.uniform(-3, 2));
+    const double arw = n % 3 == 0 ? 0.0 : 3e-7, rrw = n % 4 == 0 ? 0.0 : 3e-10;
+    const ErrorTransition full = gyro_error_transition(w, dt, arw, rrw);
+    const ErrorTransitionBlocks b = gyro_error_transition_blocks(w, dt, arw, rrw);
+    auto block = [](const Matrix6d& M, int row, int col) -> Eigen::Matrix3d { return M.block<3, 3>(row, col); };
+    const Eigen::Matrix3d I = Eigen::Matrix3d::Identity();
+    EXPECT_EQ(block(full.Phi, 0, 0), b.A);
+    EXPECT_EQ(block(full.Phi, 0, 3), b.B);
+    EXPECT_EQ(block(full.Phi, 3, 0), Eigen::Matrix3d::Zero());
+    EXPECT_EQ(block(full.Phi, 3, 3), I);
+    EXPECT_EQ(block(full.Q, 0, 0), b.Q11);
+    EXPECT_EQ(b.Q11, b.Q11.transpose());
+    EXPECT_EQ(block(full.Q, 0, 3), b.Q12);
+    EXPECT_EQ(block(full.Q, 3, 0), b.Q12.transpose());
+    EXPECT_EQ(block(full.Q, 3, 3), b.q22 * I);
+    EXPECT_EQ(b.q22, rrw * rrw * dt);
+  }
+}
+
 TEST(GyroErrorTransition, ZeroIntervalIsIdentity) {
   const ErrorTransition tr = gyro_error_transition(Eigen::Vector3d(0.1, 0.2, 0.3), 0.0, 1e-6, 1e-9);
   EXPECT_EQ(tr.Phi, Matrix6d::Identity());

@@ -123,11 +123,13 @@ struct MekfParameters {
   bool output_gyro_samples = false;
 };
 
-/// Derived coefficients, computed once from MekfParameters (the χ² thresholds).
+/// Derived coefficients, computed once from MekfParameters (the χ² thresholds, the gyro mounting).
 struct MekfCoefficients {
   double star_gate = 0.0;       ///< χ²(2) quantile of star_gate_probability
   double attitude_gate = 0.0;   ///< χ²(3) quantile of attitude_gate_probability
   double bias_sigma = 0.0;      ///< the bias prior actually used [rad/s]
+  /// Rotation matrix of the gyro mounting q_B_G (ω_B = R_B_G ω_G), applied to every gyro sample.
+  Eigen::Matrix3d R_B_G = Eigen::Matrix3d::Identity();
   /// exposure_gate[n] = χ²(2n) quantile of exposure_gate_probability, n = 0 … 64 (entry 0 unused).
   std::vector<double> exposure_gate;
   /// consistency[n] = χ²(2n − 3) quantile of consistency_probability, n = 0 … 64 (0, 1 unused).
@@ -243,7 +245,7 @@ class Mekf {
   /// The resumable state (see MekfState). With samples_per_step > 1 it describes the end of the
   /// last completed step; gyro samples after state().t that are held in an incomplete step and
   /// queued measurements are not part of it (feed them again after set_state()).
-  MekfState state() const { return state_; }
+  MekfState state() const;
   /// Replaces the state; clears the measurement queue and the coning memory. Throws MekfError for
   /// a non-finite state, non-unit quaternion, or (when initialized) a P that is not symmetric
   /// positive definite.
@@ -292,6 +294,12 @@ class Mekf {
   MekfParameters params_;
   MekfCoefficients coeffs_;
   MekfState state_;
+  // Φ_since_epoch is kept here, transposed (the per-sample product vectorizes better that way);
+  // state_.Phi_since_epoch is stale and state() fills it in.
+  Matrix6d phi_T_ = Matrix6d::Identity();
+  // The bottom rows of Φ_since_epoch are exactly [0 I]. Propagation never changes those rows, so
+  // this is decided where the matrix is set: in set_state() and at measurement epochs.
+  bool phi_bottom_is_0_I_ = true;
   double t_last_gyro_ = 0.0;       // time of the last gyro sample used (≥ state_.t)
   ConingIntegrator coning_;        // samples_per_step > 1: the step in progress since state_.t
   std::vector<Pending> queue_;     // measurements after t_last_gyro_, in time order

@@ -35,6 +35,21 @@ struct ErrorTransition {
 /// Preconditions: Δt ≥ 0, arw ≥ 0, rrw ≥ 0.
 ErrorTransition gyro_error_transition(const Eigen::Vector3d& omega_hat_B, double dt, double arw, double rrw);
 
+/// The same transition as its nonzero 3×3 blocks, for callers that use the structure (the MEKF
+/// does, once per gyro sample):
+///   Φ = [[A, B], [0, I]],   Q_d = [[Q11, Q12], [Q12ᵀ, q22 I]].
+/// Every block is bit-identical to the corresponding block of gyro_error_transition() for the
+/// same arguments (that function assembles its 6×6 matrices from these). Preconditions as there.
+struct ErrorTransitionBlocks {
+  Eigen::Matrix3d A;    ///< Exp(ω̂Δt)ᵀ = ∂δθ(t+Δt)/∂δθ(t)
+  Eigen::Matrix3d B;    ///< −Δt J_r(ω̂Δt) = ∂δθ(t+Δt)/∂δb(t) [s]
+  Eigen::Matrix3d Q11;  ///< attitude block of Q_d [rad²], symmetric
+  Eigen::Matrix3d Q12;  ///< attitude–bias block of Q_d [rad²/s]
+  double q22 = 0.0;     ///< bias block Q22 = q22 I, q22 = σ_u² Δt [rad²/s²]
+};
+ErrorTransitionBlocks gyro_error_transition_blocks(const Eigen::Vector3d& omega_hat_B, double dt, double arw,
+                                                   double rrw);
+
 /// The line of sight a tracker with mounting q_B_S would see for catalog direction r_I at attitude
 /// q_I_B: b_S = transform(q_I_B ⊗ q_B_S, r_I). Preconditions: unit quaternions.
 Eigen::Vector3d predict_star(const Quaternion& q_I_B, const Quaternion& q_B_S, const Eigen::Vector3d& r_I);
