@@ -139,17 +139,6 @@ class Checker {
   const std::map<std::string, std::size_t>& lines_;
 };
 
-// Empty when `s` is a UTC time of the project's one ISO form (Instant::from_utc_iso: calendar and
-// leap seconds checked by ERFA), else the reason.
-std::string epoch_error(const std::string& s) {
-  try {
-    (void)Instant::from_utc_iso(s);
-    return {};
-  } catch (const TimeError& e) {
-    return e.what();
-  }
-}
-
 DatasetInfo check_document(const json& root, const Checker& c) {
   const Node doc{&root, "", ""};
   if (!root.is_object()) c.fail(doc, fmt::format("expected a JSON object, found {}", Checker::type_name(root)));
@@ -165,7 +154,7 @@ DatasetInfo check_document(const json& root, const Checker& c) {
   info.name = c.string(c.get(doc, "name"));
   const Node epoch = c.get(doc, "epoch");
   info.epoch = c.string(epoch);
-  if (const std::string why = epoch_error(info.epoch); !why.empty()) c.fail(epoch, why);
+  if (const std::string why = Instant::utc_iso_error(info.epoch); !why.empty()) c.fail(epoch, why);
   const Node frame = c.get(doc, "reference_frame");
   info.reference_frame = c.string(frame);
   if (info.reference_frame.empty()) c.fail(frame, "empty reference frame name");

@@ -205,6 +205,15 @@ Instant Instant::from_utc_iso(std::string_view text) {
   return normalized_tai(t1, t2);
 }
 
+std::string Instant::utc_iso_error(std::string_view text) {
+  try {
+    (void)from_utc_iso(text);
+    return {};
+  } catch (const TimeError& e) {
+    return e.what();
+  }
+}
+
 Instant Instant::plus_seconds(double seconds) const {
   if (!std::isfinite(seconds)) throw TimeError(fmt::format("time offset must be finite (got {})", seconds));
   // Whole days and the remainder separately: fmod is exact, so the day count is an exact

@@ -7,8 +7,6 @@
 #include <hamilton/datasets/simulate.hpp>
 #include <hamilton/estimation/models.hpp>
 
-#include "simulate_internal.hpp"
-
 #include <erfa.h>
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
@@ -44,16 +42,6 @@ double angle_between(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
 
 }  // namespace
 
-namespace simulate_detail {
-std::string utc_epoch_error(const std::string& s) {
-  try {
-    (void)Instant::from_utc_iso(s);
-    return {};
-  } catch (const TimeError& e) {
-    return e.what();
-  }
-}
-}  // namespace simulate_detail
 
 // The one UTC parser of the project (earth_frames.hpp), so that the simulator, pointing and AEM
 // agree on what a UTC time is.

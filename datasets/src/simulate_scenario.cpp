@@ -6,8 +6,6 @@
 
 #include "json_lines.hpp"
 
-#include "simulate_internal.hpp"
-
 #include <Eigen/Eigenvalues>
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
@@ -61,7 +59,7 @@ std::optional<std::string> inertia_problem(const Eigen::Matrix3d& J) {
 }  // namespace
 
 void validate_scenario(const Scenario& s) {
-  if (const std::string why = simulate_detail::utc_epoch_error(s.epoch); !why.empty()) invalid("epoch", why);
+  if (const std::string why = Instant::utc_iso_error(s.epoch); !why.empty()) invalid("epoch", why);
   if (!(s.duration > 0.0 && std::isfinite(s.duration))) invalid("duration", "must be finite and > 0");
   if (s.truth_substeps < 1 || s.truth_substeps > 10000) invalid("truth_substeps", "must be in [1, 10000]");
 
@@ -443,7 +441,7 @@ Scenario read_document(const Reader& r, const Node& doc) {
   s.name = r.string(r.get(doc, "name"));
   if (const auto n = r.find(doc, "epoch")) {
     s.epoch = r.string(*n);
-    if (const std::string why = simulate_detail::utc_epoch_error(s.epoch); !why.empty()) r.fail(*n, why);
+    if (const std::string why = Instant::utc_iso_error(s.epoch); !why.empty()) r.fail(*n, why);
   }
   if (const auto n = r.find(doc, "duration")) s.duration = r.number_in(*n, 0.0, 1e9, true);
   if (const auto n = r.find(doc, "truth_substeps")) s.truth_substeps = r.count(*n, 1, 10000);

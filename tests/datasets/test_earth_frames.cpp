@@ -149,10 +149,20 @@ TEST(Instant, LeapSecondIsAcceptedOnlyOnLeapSecondDays) {
   for (const char* ok : {"2016-12-31T23:59:60Z", "2016-12-31T23:59:60.999999999Z", "2015-06-30T23:59:60.5Z",
                          "1972-06-30T23:59:60Z", "2008-12-31T23:59:60Z"}) {
     EXPECT_NO_THROW(Instant::from_utc_iso(ok)) << ok;
+    EXPECT_EQ(Instant::utc_iso_error(ok), "") << ok;
   }
   for (const char* bad : {"2017-12-31T23:59:60Z", "2016-12-30T23:59:60Z", "2016-06-30T23:59:60Z",
                           "2026-03-20T23:59:60Z", "2016-12-31T23:58:60Z", "2016-12-31T12:00:60Z"}) {
     EXPECT_THROW(Instant::from_utc_iso(bad), TimeError) << bad;
+    // The validators' form: the same message, no exception.
+    std::string thrown;
+    try {
+      (void)Instant::from_utc_iso(bad);
+    } catch (const TimeError& e) {
+      thrown = e.what();
+    }
+    EXPECT_EQ(Instant::utc_iso_error(bad), thrown) << bad;
+    EXPECT_NE(thrown, "") << bad;
   }
   EXPECT_THROW(Instant::from_utc(2017, 12, 31, 23, 59, 60.0), TimeError);
   EXPECT_NO_THROW(Instant::from_utc(2016, 12, 31, 23, 59, 60.25));

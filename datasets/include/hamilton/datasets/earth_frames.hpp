@@ -84,6 +84,9 @@ class Instant {
   /// leap second and is accepted only at 23:59 on a day that ends with one (e.g. 2016-12-31).
   /// Throws TimeError naming the problem and quoting the text.
   static Instant from_utc_iso(std::string_view text);
+  /// Empty when from_utc_iso accepts `text`; otherwise its TimeError message (for validators that
+  /// report the problem at their own file and line).
+  static std::string utc_iso_error(std::string_view text);
 
   /// A UTC calendar instant; the same rules as from_utc_iso (second ∈ [0, 60), or [60, 61) at
   /// 23:59 on a leap-second day). Throws TimeError.
