@@ -477,9 +477,9 @@ TEST(BatchSolver, ConvergesToTheSameSolutionFromAnyAttitudeAndEitherInitializati
   }
 }
 
-// A wrong a-priori attitude with a covariance that admits it, 10° off or anywhere on SO(3) (up to
-// 180°): the MEKF pass corrects it or re-initializes, and the batch solution is the one started
-// from QUEST.
+// A wrong a-priori attitude with a covariance that admits it, 0.3° off (σ 0.5°: the filter's
+// update corrects it) or anywhere on SO(3) (σ 90°, up to 180° off: the filter re-initializes from
+// QUEST, rule 1 of docs/estimators.md): the batch solution is the one started from QUEST.
 TEST(BatchSolver, AnyAPrioriAttitudeGivesTheSameSolution) {
   testing::Rng rng(58);
   for (int m = 0; m < 12; ++m) {
@@ -490,9 +490,9 @@ TEST(BatchSolver, AnyAPrioriAttitudeGivesTheSameSolution) {
     BatchOptions o;
     if (m % 2 == 0) {  // anywhere, up to 180° off (the filter's consistency test re-initializes)
       o.initial_attitude = AttitudePrior{rng.rotation(), std::pow(std::numbers::pi / 2, 2) * Eigen::Matrix3d::Identity()};
-    } else {  // 10° off with a 20° σ (the stars correct it)
-      const Quaternion off = c.q0_I_B * Exp(Eigen::Vector3d(rng.unit_vector() * (10.0 * std::numbers::pi / 180)));
-      o.initial_attitude = AttitudePrior{off, std::pow(20.0 * std::numbers::pi / 180, 2) * Eigen::Matrix3d::Identity()};
+    } else {  // 0.3° off with a 0.5° σ (3σ below MekfParameters::reinit_sigma3: the update corrects it)
+      const Quaternion off = c.q0_I_B * Exp(Eigen::Vector3d(rng.unit_vector() * (0.3 * std::numbers::pi / 180)));
+      o.initial_attitude = AttitudePrior{off, std::pow(0.5 * std::numbers::pi / 180, 2) * Eigen::Matrix3d::Identity()};
     }
     const BatchResult from_prior = solve(p, o);
     EXPECT_TRUE(from_prior.converged) << "run " << m << ": " << from_prior.termination;
