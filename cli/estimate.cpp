@@ -9,6 +9,7 @@
 #include <nlohmann/json.hpp>
 
 #include <chrono>
+#include <cmath>
 #include <exception>
 #include <filesystem>
 #include <fstream>
@@ -20,6 +21,23 @@ namespace hamilton::cli {
 
 namespace {
 
+// CLI11's PositiveNumber and NonNegativeNumber let "nan" through (every comparison with NaN is
+// false); these reject it as bad usage, before any dataset is read.
+const CLI::Validator kFinitePositive(
+    [](const std::string& text) -> std::string {
+      double x = 0.0;
+      if (!CLI::detail::lexical_cast(text, x) || !std::isfinite(x) || !(x > 0.0)) return "must be a finite number > 0";
+      return {};
+    },
+    "POSITIVE");
+const CLI::Validator kFiniteNonNegative(
+    [](const std::string& text) -> std::string {
+      double x = 0.0;
+      if (!CLI::detail::lexical_cast(text, x) || !std::isfinite(x) || !(x >= 0.0)) return "must be a finite number >= 0";
+      return {};
+    },
+    "NONNEGATIVE");
+
 struct EstimateCliOptions {
   std::vector<std::string> datasets;
   std::string manifest;
@@ -30,11 +48,7 @@ struct EstimateCliOptions {
   std::string format = "csv";
   std::string residuals;
   std::string loss = "huber";
-  double loss_scale = 3.0;
-  double edit_sigma = 4.0;
-  double window = 21600.0;
-  double overlap = 600.0;
-  double bias_segment = 0.0;
+  app::EstimateOptions estimate;  // the numeric options are bound to it directly (one set of defaults)
   bool no_gating = false;
   bool quiet = false;
   bool json = false;
@@ -146,16 +160,11 @@ int run_estimate(const EstimateCliOptions& c) {
   }
   if (!c.out_dir.empty()) std::filesystem::create_directories(c.out_dir);
 
-  app::EstimateOptions options;
+  app::EstimateOptions options = c.estimate;
   options.method = app::parse_method(c.method);
   options.at = c.at == "gyro" ? app::OutputTimes::gyro : app::OutputTimes::exposures;
   options.gating = !c.no_gating;
   options.loss = c.loss == "none" ? app::Loss::none : c.loss == "cauchy" ? app::Loss::cauchy : app::Loss::huber;
-  options.loss_scale = c.loss_scale;
-  options.edit_sigma = c.edit_sigma;
-  options.window_seconds = c.window;
-  options.window_overlap_seconds = c.overlap;
-  options.bias_segment_seconds = c.bias_segment;
   options.collect_residuals = !c.residuals.empty();
 
   Progress progress(!c.quiet && !c.json);
@@ -240,21 +249,21 @@ void add_estimate(CLI::App& app, Registry& registry) {
   sub->add_option("--loss", o->loss, "Batch: robust loss on star residuals")
       ->check(CLI::IsMember({"huber", "cauchy", "none"}))
       ->capture_default_str();
-  sub->add_option("--loss-scale", o->loss_scale, "Batch: loss scale in units of the star sigma")
-      ->check(CLI::PositiveNumber)
+  sub->add_option("--loss-scale", o->estimate.loss_scale, "Batch: loss scale in units of the star sigma")
+      ->check(kFinitePositive)
       ->capture_default_str();
-  sub->add_option("--edit-sigma", o->edit_sigma, "Batch: sigma-editing threshold k (0 = off)")
-      ->check(CLI::NonNegativeNumber)
+  sub->add_option("--edit-sigma", o->estimate.edit_sigma, "Batch: sigma-editing threshold k (0 = off)")
+      ->check(kFiniteNonNegative)
       ->capture_default_str();
-  sub->add_option("--window", o->window, "Batch: window length [s] for longer data (0 = one window)")
-      ->check(CLI::NonNegativeNumber)
+  sub->add_option("--window", o->estimate.window_seconds, "Batch: window length [s] for longer data (0 = one window)")
+      ->check(kFiniteNonNegative)
       ->capture_default_str();
-  sub->add_option("--overlap", o->overlap, "Batch: overlap of consecutive windows [s]")
-      ->check(CLI::NonNegativeNumber)
+  sub->add_option("--overlap", o->estimate.window_overlap_seconds, "Batch: overlap of consecutive windows [s]")
+      ->check(kFiniteNonNegative)
       ->capture_default_str();
-  sub->add_option("--bias-segment", o->bias_segment,
+  sub->add_option("--bias-segment", o->estimate.bias_segment_seconds,
                   "Batch: one gyro-bias block per segment of this length [s] (0 = one per exposure epoch)")
-      ->check(CLI::NonNegativeNumber)
+      ->check(kFiniteNonNegative)
       ->capture_default_str();
   sub->add_flag("--quiet", o->quiet, "No progress and no summary (errors are still printed)");
   sub->add_flag("--json", o->json, "Print the summary as JSON (docs/cli-json.md)");

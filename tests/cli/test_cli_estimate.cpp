@@ -336,6 +336,14 @@ TEST_F(EstimateCli, BadInputAndBadUsageGiveClearErrorsAndLeaveNoFile) {
   EXPECT_EQ(hamilton("estimate " + q(data_) + " --at sometimes --out " + q(out)).code, 2);
   EXPECT_EQ(hamilton("estimate " + q(data_) + " " + q(data_) + " --out " + q(out)).code, 2);
   EXPECT_EQ(hamilton("estimate --out " + q(out)).code, 2);
+  // Numbers that are not finite, or out of range, are bad usage too (CLI11's own checks pass NaN).
+  for (const char* bad_number : {"--bias-segment nan", "--bias-segment -1", "--loss-scale nan", "--loss-scale 0",
+                                 "--window inf", "--edit-sigma nan", "--overlap -5"}) {
+    const CliRun r = hamilton("estimate " + q(data_) + " --method batch " + bad_number + " --out " + q(out));
+    EXPECT_EQ(r.code, 2) << bad_number << ": " << r.output;
+    EXPECT_NE(r.output.find("must be a finite number"), std::string::npos) << bad_number << ": " << r.output;
+  }
+  EXPECT_FALSE(fs::exists(out));
   // Bad input: exit 1, FILE:LINE message, no output file.
   const fs::path bad = tmp.path / "bad";
   fs::copy(data_, bad, fs::copy_options::recursive);
