@@ -45,6 +45,24 @@ std::vector<double> moving_average(const std::vector<double>& v, std::size_t win
   return out;
 }
 
+// Three panels (x, y, z) over t, each with an empty band and an empty line in the axis colour,
+// labelled "<quantity><axis> [<unit>]".
+Figure per_axis_figure(std::string title, const char* quantity, const char* unit, const char* band_label,
+                       const char* line_label, double line_width) {
+  Figure fig;
+  fig.title = std::move(title);
+  fig.x_label = "t [s]";
+  fig.panels.resize(3);
+  for (int i = 0; i < 3; ++i) {
+    Panel& p = fig.panels[static_cast<std::size_t>(i)];
+    p.y_label = fmt::format("{}{} [{}]", quantity, kAxisName[i], unit);
+    p.bands.push_back({.label = band_label, .x = {}, .low = {}, .high = {}, .color = kAxisColor[i], .opacity = 0.2});
+    p.lines.push_back(
+        {.label = line_label, .x = {}, .y = {}, .color = kAxisColor[i], .width = line_width, .dashed = false});
+  }
+  return fig;
+}
+
 }  // namespace
 
 // ---------------------------------------------------------------------------------------------
@@ -113,16 +131,8 @@ EvaluationPlots write_evaluation_plots(const std::filesystem::path& out_dir, con
 
   // The attitude error figure is filled while evaluating; the rest is kept per point for the
   // figures that need the estimate file again.
-  Figure att;
-  att.title = "Attitude error of " + name + " against truth, with the estimate's ±3σ";
-  att.x_label = "t [s]";
-  att.panels.resize(3);
-  for (int i = 0; i < 3; ++i) {
-    Panel& p = att.panels[static_cast<std::size_t>(i)];
-    p.y_label = fmt::format("δθ{} [arcsec]", kAxisName[i]);
-    p.bands.push_back({.label = "±3σ (estimate)", .x = {}, .low = {}, .high = {}, .color = kAxisColor[i], .opacity = 0.2});
-    p.lines.push_back({.label = "δθ = q_true ⊟ q_est", .x = {}, .y = {}, .color = kAxisColor[i], .width = 1.0, .dashed = false});
-  }
+  Figure att = per_axis_figure("Attitude error of " + name + " against truth, with the estimate's ±3σ", "δθ",
+                               "arcsec", "±3σ (estimate)", "δθ = q_true ⊟ q_est", 1.0);
   std::vector<double> t_points, nees;
   std::vector<Eigen::Vector3d> bias_error;
   bool all_have_bias = true;
@@ -152,15 +162,9 @@ EvaluationPlots write_evaluation_plots(const std::filesystem::path& out_dir, con
 
   // Bias: the estimate over every row of the file, the truth where it was compared.
   if (all_have_bias && bias_error.size() == t_points.size()) {
-    Figure fig;
-    fig.title = "Gyro bias of " + name + ": estimate (±3σ) and truth";
-    fig.x_label = "t [s]";
-    fig.panels.resize(3);
-    for (int i = 0; i < 3; ++i) {
-      Panel& p = fig.panels[static_cast<std::size_t>(i)];
-      p.y_label = fmt::format("b{} [deg/h]", kAxisName[i]);
-      p.bands.push_back({.label = "estimate ±3σ", .x = {}, .low = {}, .high = {}, .color = kAxisColor[i], .opacity = 0.2});
-      p.lines.push_back({.label = "estimate", .x = {}, .y = {}, .color = kAxisColor[i], .width = 1.2, .dashed = false});
+    Figure fig = per_axis_figure("Gyro bias of " + name + ": estimate (±3σ) and truth", "b", "deg/h", "estimate ±3σ",
+                                 "estimate", 1.2);
+    for (Panel& p : fig.panels) {
       p.lines.push_back({.label = "truth", .x = {}, .y = {}, .color = "#000000", .width = 1.0, .dashed = true});
     }
     EstimateReader est(estimate_csv);
