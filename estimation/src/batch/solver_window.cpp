@@ -236,7 +236,8 @@ class WindowSolver {
   const std::vector<Eigen::Vector3d>& b() const { return b_; }
   const std::vector<char>& active() const { return active_; }
   const std::vector<int>& edit_pass() const { return edit_pass_; }
-  double star_weight(std::size_t i) const;
+  // IRLS weight ρ′(|r|²) of a star residual r (1 without a robust loss).
+  double star_weight(const Eigen::Vector2d& r) const;
 
  private:
   const GyroModel& gyro_;
@@ -287,7 +288,7 @@ void WindowSolver::covariance(std::vector<BatchEpoch>& epochs, std::vector<Matri
     double* jac[] = {J.data()};
     if (!stars_[i]->Evaluate(params, r.data(), jac)) continue;
     const Eigen::Matrix<double, 2, 3> Jt = tangent<2>(J, q_[k]);
-    info.star[k] += star_weight(i) * Jt.transpose() * Jt;
+    info.star[k] += star_weight(r) * Jt.transpose() * Jt;
   }
   info.interval.resize(gyro_costs_.size());
   for (std::size_t k = 0; k < gyro_costs_.size(); ++k) {
@@ -334,11 +335,8 @@ void WindowSolver::covariance(std::vector<BatchEpoch>& epochs, std::vector<Matri
   cross = cov.cross;
 }
 
-double WindowSolver::star_weight(std::size_t i) const {
+double WindowSolver::star_weight(const Eigen::Vector2d& r) const {
   if (!loss_) return 1.0;
-  const double* params[] = {q_[data_.stars[i].epoch].data()};
-  Eigen::Vector2d r;
-  if (!stars_[i]->Evaluate(params, r.data(), nullptr)) return 0.0;
   double rho[3];
   loss_->Evaluate(r.squaredNorm(), rho);
   return rho[1];
