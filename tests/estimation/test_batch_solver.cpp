@@ -686,6 +686,8 @@ TEST(BatchSolver, RejectsUnusableInputWithBatchError) {
   o = {};
   o.initial_attitude = AttitudePrior{Quaternion::identity(), -Eigen::Matrix3d::Identity()};
   EXPECT_THROW(solve(p, o), BatchError);
+  o.initial_attitude = AttitudePrior{Quaternion::from_xyzw(0, 0, 0, 1.1), Eigen::Matrix3d::Identity()};
+  EXPECT_THROW(solve(p, o), BatchError);
   o.initial_attitude->P_att = Eigen::Matrix3d::Identity();
   o.initialization = Initialization::quest_chain;
   EXPECT_THROW(solve(p, o), BatchError);
