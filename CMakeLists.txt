@@ -53,19 +53,34 @@ if(HAMILTON_SANITIZE)
   add_compile_definitions(EIGEN_MALLOC_ALREADY_ALIGNED=1)
 endif()
 
+find_package(FastFloat REQUIRED)
+find_package(nlohmann_json 3.10 REQUIRED)
+find_package(fmt REQUIRED)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(ERFA REQUIRED IMPORTED_TARGET GLOBAL erfa)
+include(cmake/HamiltonLibrary.cmake)
+
+# The layers (docs/architecture.md): each library links only the ones below it.
+#   core ← estimation (+ batch) ; core ← sky ; {estimation, sky} ← io ← {sim, evaluation} ; all ← app ← cli
+add_subdirectory(internal)
 add_subdirectory(core)
 add_subdirectory(estimation)
-add_subdirectory(datasets)
+add_subdirectory(sky)
+add_subdirectory(io)
+add_subdirectory(sim)
+add_subdirectory(evaluation)
 
 add_library(hamilton_hamilton INTERFACE)
 add_library(hamilton::hamilton ALIAS hamilton_hamilton)
 set_target_properties(hamilton_hamilton PROPERTIES EXPORT_NAME hamilton)
-target_link_libraries(hamilton_hamilton INTERFACE hamilton::core hamilton::estimation hamilton::datasets)
+target_link_libraries(hamilton_hamilton INTERFACE hamilton::core hamilton::estimation hamilton::sky hamilton::io
+                      hamilton::sim hamilton::evaluation)
 if(TARGET hamilton_batch)
   target_link_libraries(hamilton_hamilton INTERFACE hamilton::batch)
 endif()
 
 if(HAMILTON_BUILD_CLI)
+  add_subdirectory(app)
   add_subdirectory(cli)
 endif()
 if(HAMILTON_BUILD_TESTS)
@@ -81,7 +96,8 @@ if(HAMILTON_FUZZ)
 endif()
 
 # ---- install / export: find_package(hamilton CONFIG REQUIRED) ----
-set(hamilton_installed_libs hamilton_core hamilton_estimation hamilton_datasets hamilton_hamilton)
+set(hamilton_installed_libs hamilton_core hamilton_estimation hamilton_sky hamilton_io hamilton_sim
+    hamilton_evaluation hamilton_hamilton)
 if(TARGET hamilton_batch)
   list(APPEND hamilton_installed_libs hamilton_batch)
 endif()
@@ -91,7 +107,8 @@ install(TARGETS ${hamilton_installed_libs}
         LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}
         RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR}
         INCLUDES DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
-install(DIRECTORY core/include/ estimation/include/ datasets/include/
+# Only the public headers (each library's include/); private ones live beside the sources.
+install(DIRECTORY core/include/ estimation/include/ sky/include/ io/include/ sim/include/ evaluation/include/
         DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
 install(EXPORT hamiltonTargets NAMESPACE hamilton::
         DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/hamilton)

@@ -20,13 +20,13 @@
 //     stars rejected / true stars) against the simulator's list of false stars;
 //   * run time of the estimator alone (wall clock, this machine).
 #include <hamilton/core/rotation.hpp>
-#include <hamilton/datasets/catalog.hpp>
-#include <hamilton/datasets/dataset.hpp>
-#include <hamilton/datasets/evaluate.hpp>
-#include <hamilton/datasets/simulate.hpp>
+#include <hamilton/sky/catalog.hpp>
+#include <hamilton/io/dataset.hpp>
+#include <hamilton/evaluation/evaluate.hpp>
+#include <hamilton/sim/simulate.hpp>
 #include <hamilton/estimation/mekf.hpp>
 
-#include "pipeline.hpp"
+#include <hamilton/app/pipeline.hpp>
 
 #include <CLI/CLI.hpp>
 #include <fmt/core.h>
@@ -71,9 +71,9 @@ Quaternion random_rotation(std::mt19937_64& gen) {
   return Quaternion::from_xyzw(n(gen), n(gen), n(gen), n(gen)).normalized();
 }
 
-bool holds_attitude(const Scenario& s) {
-  return s.attitude.kind == MotionKind::kInertial || s.attitude.kind == MotionKind::kSpin ||
-         s.attitude.kind == MotionKind::kSlews || s.attitude.kind == MotionKind::kTumble;
+bool holds_attitude(const sim::Scenario& s) {
+  return s.attitude.kind == sim::MotionKind::kInertial || s.attitude.kind == sim::MotionKind::kSpin ||
+         s.attitude.kind == sim::MotionKind::kSlews || s.attitude.kind == sim::MotionKind::kTumble;
 }
 
 // Second-half convergence test on the compared samples: every sample of the second half of the
@@ -81,10 +81,10 @@ bool holds_attitude(const Scenario& s) {
 // long stretches; a correct one exceeds 10σ with probability ~1e-23 per sample. Tighter per-sample
 // bounds (5σ) or an RMS(δθ/σ) ≤ 2 test fail correct runs: ~10⁴ samples × 3 axes, and smoothed
 // errors so correlated in time that a 10 min record holds only a few independent values.
-bool converged(const std::vector<EvaluationPoint>& points) {
+bool converged(const std::vector<evaluation::EvaluationPoint>& points) {
   if (points.empty()) return false;
   const double t_half = 0.5 * (points.front().t + points.back().t);
-  for (const EvaluationPoint& p : points) {
+  for (const evaluation::EvaluationPoint& p : points) {
     if (p.t < t_half) continue;
     for (int i = 0; i < 3; ++i) {
       if (!(std::abs(p.dtheta[i]) <= 10.0 * p.sigma_att[i])) return false;
@@ -95,12 +95,12 @@ bool converged(const std::vector<EvaluationPoint>& points) {
 
 struct Context {
   fs::path tmp;
-  const Catalog* catalog = nullptr;
+  const sky::Catalog* catalog = nullptr;
 };
 
-void accumulate(Accumulator& a, const std::vector<EvaluationPoint>& points) {
+void accumulate(Accumulator& a, const std::vector<evaluation::EvaluationPoint>& points) {
   ++a.runs;
-  for (const EvaluationPoint& p : points) {
+  for (const evaluation::EvaluationPoint& p : points) {
     a.sum_err2 += p.dtheta.cwiseAbs2();
     a.sum_sigma2 += p.sigma_att.cwiseAbs2();
     a.sum_nees += p.nees_att;
@@ -109,17 +109,17 @@ void accumulate(Accumulator& a, const std::vector<EvaluationPoint>& points) {
   if (converged(points)) ++a.converged;
 }
 
-std::vector<EvaluationPoint> evaluate_rows(const Context& c, const fs::path& truth, const DatasetInfo& info,
+std::vector<evaluation::EvaluationPoint> evaluate_rows(const Context& c, const fs::path& truth, const io::DatasetInfo& info,
                                            const app::EstimateResult& r) {
   const fs::path est = c.tmp / "estimate.csv";
   app::write_estimate(est, info, r, app::OutputFormat::csv);
-  std::vector<EvaluationPoint> points;
-  evaluate_estimate(truth, est, [&](const EvaluationPoint& p) { points.push_back(p); });
+  std::vector<evaluation::EvaluationPoint> points;
+  evaluation::evaluate_estimate(truth, est, [&](const evaluation::EvaluationPoint& p) { points.push_back(p); });
   return points;
 }
 
 // The MEKF from a wrong attitude with a matching (180°) covariance.
-app::EstimateResult mekf_from_wrong_attitude(const Dataset& data, const Quaternion& q_wrong) {
+app::EstimateResult mekf_from_wrong_attitude(const io::Dataset& data, const Quaternion& q_wrong) {
   MekfParameters p = app::mekf_parameters(data.info, true);
   Mekf f(p);
   const double s = std::numbers::pi;  // 1σ of each axis: the whole sphere
@@ -129,7 +129,7 @@ app::EstimateResult mekf_from_wrong_attitude(const Dataset& data, const Quaterni
   auto drain = [&] {
     for (const MekfEpoch& e : f.take_epochs()) {
       if (e.kind != MekfEpoch::Kind::measurement) continue;
-      EstimateRow row;
+      io::EstimateRow row;
       row.t = e.t;
       row.q_I_B = e.q_I_B;
       row.bias = e.bias_B;
@@ -175,7 +175,7 @@ int main(int argc, char** argv) {
   CLI11_PARSE(app, argc, argv);
 
   try {
-    const Catalog catalog = Catalog::load(Catalog::default_path());
+    const sky::Catalog catalog = sky::Catalog::load(sky::Catalog::default_path());
     Context c;
     c.catalog = &catalog;
     c.tmp = fs::temp_directory_path() / ("hamilton-accuracy-" + std::to_string(::getpid()));
@@ -207,7 +207,7 @@ int main(int argc, char** argv) {
           "* **time**: the estimator alone per run, mean [s].\n\n";
 
     for (const std::string& name : scenarios) {
-      const Scenario base = builtin_scenario(name);
+      const sim::Scenario base = sim::builtin_scenario(name);
       std::map<std::string, Accumulator> acc;
       const std::vector<std::string> methods = {"mekf", "smoother", "batch", "mekf (wrong init)"};
       Eigen::Vector3d crb_sum = Eigen::Vector3d::Zero();
@@ -216,9 +216,9 @@ int main(int argc, char** argv) {
       for (int run = 0; run < runs; ++run) {
         const std::uint64_t seed = 1000 + static_cast<std::uint64_t>(run);
         std::mt19937_64 gen(seed * 7919 + 17);
-        Scenario s = base;
+        sim::Scenario s = base;
         if (holds_attitude(s)) s.attitude.q0_I_B = random_rotation(gen);
-        const SimulatedDataset sim = simulate(s, catalog, seed);
+        const sim::SimulatedDataset sim = sim::simulate(s, catalog, seed);
         std::size_t star_count = 0;
         for (const StarExposure& e : sim.exposures) star_count += e.stars.size();
         if (star_count < 10) {
@@ -226,18 +226,18 @@ int main(int argc, char** argv) {
           ++skipped;
           continue;
         }
-        Dataset data;
+        io::Dataset data;
         data.info = sim.info;
         data.gyro = sim.gyro;
         data.exposures = sim.exposures;
         const fs::path truth = c.tmp / "truth.csv";
         {
-          TruthWriter w(truth, true);
+          io::TruthWriter w(truth, true);
           for (const AttitudeSample& a : sim.truth) w.write(a);
           w.commit();
         }
         std::set<std::tuple<double, std::size_t, std::size_t>> is_false;
-        for (const FalseStar& f : sim.false_stars) {
+        for (const sim::FalseStar& f : sim.false_stars) {
           const StarExposure& e = sim.exposures[f.exposure];
           is_false.insert({e.t, e.tracker, f.star});
         }
@@ -263,10 +263,10 @@ int main(int argc, char** argv) {
             continue;
           }
           a.seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-          const std::vector<EvaluationPoint> points = evaluate_rows(c, truth, data.info, r);
+          const std::vector<evaluation::EvaluationPoint> points = evaluate_rows(c, truth, data.info, r);
           accumulate(a, points);
           if (m == "batch") {
-            for (const EvaluationPoint& p : points) crb_sum += p.sigma_att.cwiseAbs2();
+            for (const evaluation::EvaluationPoint& p : points) crb_sum += p.sigma_att.cwiseAbs2();
             crb_n += points.size();
           }
           if (m != "mekf (wrong init)") {
@@ -287,8 +287,8 @@ int main(int argc, char** argv) {
       fmt::print(stderr, "\n");
       const Eigen::Vector3d crb = (crb_sum / static_cast<double>(std::max<std::size_t>(crb_n, 1))).cwiseSqrt() * kArcsec;
       const std::size_t used = std::max<std::size_t>(static_cast<std::size_t>(runs) - skipped, 1);
-      const auto [lo, hi] = mean_nees_interval(used, 3);
-      md << fmt::format("## `{}` — {}\n\n", name, builtin_scenario_description(name));
+      const auto [lo, hi] = evaluation::mean_nees_interval(used, 3);
+      md << fmt::format("## `{}` — {}\n\n", name, sim::builtin_scenario_description(name));
       md << fmt::format("CRB x/y/z: {:.3f} / {:.3f} / {:.3f} arcsec. NEES 95% interval for {} runs: [{:.2f}, {:.2f}].\n\n",
                         crb.x(), crb.y(), crb.z(), used, lo, hi);
       md << "| estimator | RMS x / y / z [″] | σ x / y / z [″] | RMS / CRB (worst axis) | NEES | conv. | recall | false alarms | time [s] |\n";

@@ -10,7 +10,7 @@
 //
 // Run: build/bin/bench_catalog --benchmark_min_time=0.5   (needs data/catalog/stars.dat, or
 // HAMILTON_CATALOG; scripts/setup.sh fetches it). Results are recorded in docs/catalog.md.
-#include <hamilton/datasets/catalog.hpp>
+#include <hamilton/sky/catalog.hpp>
 
 #include <benchmark/benchmark.h>
 
@@ -23,8 +23,8 @@
 
 namespace {
 
-using hamilton::Catalog;
-using hamilton::ConeQuery;
+using hamilton::sky::Catalog;
+using hamilton::sky::ConeQuery;
 
 const Catalog* catalog() {
   static const std::unique_ptr<Catalog> cat = [] {

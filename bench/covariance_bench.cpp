@@ -19,7 +19,7 @@
 // other O(N) storage (its factors live in the output until overwritten). The process's peak
 // resident set size is printed at exit: run one benchmark alone with --benchmark_filter to read it
 // for that size (it then also contains the benchmark's own generated residual data).
-#include <hamilton/estimation/batch/banded_covariance.hpp>
+#include "batch/banded_covariance.hpp"
 
 #include <benchmark/benchmark.h>
 #include <ceres/ceres.h>
@@ -36,8 +36,8 @@
 
 namespace {
 
-using hamilton::ArrowInformation;
-using hamilton::BlockTridiagonal;
+using hamilton::batch::detail::ArrowInformation;
+using hamilton::batch::detail::BlockTridiagonal;
 constexpr int n = 6;
 using Mat6 = Eigen::Matrix<double, 6, 6>;
 using Mat46 = Eigen::Matrix<double, 4, 6>;
@@ -196,7 +196,7 @@ void BM_Banded(benchmark::State& state) {
   const int N = static_cast<int>(state.range(0));
   const auto t = blocks_of(make_chain(N, 1));
   for (auto _ : state) {
-    auto cov = hamilton::banded_marginal_covariance(t);
+    auto cov = hamilton::batch::detail::banded_marginal_covariance(t);
     benchmark::DoNotOptimize(cov.diagonal.data());
     benchmark::ClobberMemory();
   }
@@ -213,7 +213,7 @@ void BM_BandedFromCeres(benchmark::State& state) {
   const int N = static_cast<int>(state.range(0));
   const auto chain = make_ceres_chain(make_chain(N, 1));
   for (auto _ : state) {
-    auto cov = hamilton::banded_marginal_covariance(blocks_from_ceres(*chain));
+    auto cov = hamilton::batch::detail::banded_marginal_covariance(blocks_from_ceres(*chain));
     benchmark::DoNotOptimize(cov.diagonal.data());
     benchmark::ClobberMemory();
   }
@@ -292,7 +292,7 @@ void BM_Arrow(benchmark::State& state) {
     }
   }
   for (auto _ : state) {
-    auto cov = hamilton::arrow_marginal_covariance(a);
+    auto cov = hamilton::batch::detail::arrow_marginal_covariance(a);
     benchmark::DoNotOptimize(cov.chain.diagonal.data());
     benchmark::ClobberMemory();
   }

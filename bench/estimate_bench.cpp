@@ -5,11 +5,11 @@
 // 86,400 exposures with up to 5 stars, end to end in under 2 s on this 2-core machine), and, in the
 // same run, the smoother on the same data. The dataset is simulated once (seed 1) into
 // $TMPDIR/hamilton-bench-full-day and reused by later runs; its simulation is not timed.
-#include <hamilton/datasets/catalog.hpp>
-#include <hamilton/datasets/dataset.hpp>
-#include <hamilton/datasets/simulate.hpp>
+#include <hamilton/sky/catalog.hpp>
+#include <hamilton/io/dataset.hpp>
+#include <hamilton/sim/simulate.hpp>
 
-#include "pipeline.hpp"
+#include <hamilton/app/pipeline.hpp>
 
 #include <benchmark/benchmark.h>
 
@@ -25,9 +25,9 @@ const fs::path& full_day_dataset() {
   static const fs::path dir = [] {
     const fs::path d = fs::temp_directory_path() / "hamilton-bench-full-day";
     if (!fs::exists(d / "dataset.json")) {
-      const hamilton::Catalog catalog = hamilton::Catalog::load(hamilton::Catalog::default_path());
-      const hamilton::Scenario s = hamilton::builtin_scenario("full-day");
-      hamilton::write_simulation(d, s, hamilton::simulate(s, catalog, 1));
+      const hamilton::sky::Catalog catalog = hamilton::sky::Catalog::load(hamilton::sky::Catalog::default_path());
+      const hamilton::sim::Scenario s = hamilton::sim::builtin_scenario("full-day");
+      hamilton::sim::write_simulation(d, s, hamilton::sim::simulate(s, catalog, 1));
     }
     return d;
   }();
@@ -41,7 +41,7 @@ void end_to_end(benchmark::State& state, hamilton::app::Method method) {
   options.method = method;
   std::size_t rows = 0;
   for (auto _ : state) {
-    const hamilton::Dataset data = hamilton::load_dataset(dir, hamilton::TruthLoading::skip);
+    const hamilton::io::Dataset data = hamilton::io::load_dataset(dir, hamilton::io::TruthLoading::skip);
     const hamilton::app::EstimateResult r = hamilton::app::run_estimator(data, options);
     hamilton::app::write_estimate(out, data.info, r, hamilton::app::OutputFormat::csv);
     rows = r.rows.size();
@@ -58,7 +58,7 @@ void BM_FullDayEndToEnd_Smoother(benchmark::State& state) {
 void BM_FullDayParse(benchmark::State& state) {
   const fs::path dir = full_day_dataset();
   for (auto _ : state) {
-    const hamilton::Dataset data = hamilton::load_dataset(dir, hamilton::TruthLoading::skip);
+    const hamilton::io::Dataset data = hamilton::io::load_dataset(dir, hamilton::io::TruthLoading::skip);
     benchmark::DoNotOptimize(data.gyro.data());
   }
 }

@@ -14,8 +14,8 @@
 // Each problem owns its own cost objects (the Jacobian code must read its own data).
 #include <hamilton/core/manifold.hpp>
 #include <hamilton/core/quaternion.hpp>
-#include <hamilton/estimation/batch/preintegration.hpp>
-#include <hamilton/estimation/batch/residuals.hpp>
+#include "batch/preintegration.hpp"
+#include "batch/residuals.hpp"
 #include <hamilton/estimation/models.hpp>
 
 #include <benchmark/benchmark.h>
@@ -29,7 +29,7 @@
 namespace {
 
 using hamilton::Quaternion;
-namespace batch = hamilton::batch;
+namespace batch = hamilton::batch::detail;
 
 constexpr std::size_t kN = 256;
 

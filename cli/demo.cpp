@@ -1,12 +1,12 @@
 #include "commands.hpp"
-#include "pipeline.hpp"
-#include "progress.hpp"
-#include "report.hpp"
+#include <hamilton/app/pipeline.hpp>
+#include <hamilton/app/progress.hpp>
+#include <hamilton/app/report.hpp>
 
-#include <hamilton/datasets/catalog.hpp>
-#include <hamilton/datasets/dataset.hpp>
-#include <hamilton/datasets/evaluate.hpp>
-#include <hamilton/datasets/simulate.hpp>
+#include <hamilton/sky/catalog.hpp>
+#include <hamilton/io/dataset.hpp>
+#include <hamilton/evaluation/evaluate.hpp>
+#include <hamilton/sim/simulate.hpp>
 
 #include <fmt/core.h>
 
@@ -30,7 +30,7 @@ struct DemoOptions {
 
 struct Row {
   std::string method;
-  EvaluationSummary s;
+  evaluation::EvaluationSummary s;
   double seconds = 0.0;
   std::size_t rejected = 0;
 };
@@ -43,22 +43,22 @@ int run_demo(const DemoOptions& o) {
   Progress progress(!o.quiet);
 
   const auto t0 = std::chrono::steady_clock::now();
-  const Scenario scenario = builtin_scenario(o.scenario);
-  const Catalog catalog = Catalog::load(Catalog::default_path());
+  const sim::Scenario scenario = sim::builtin_scenario(o.scenario);
+  const sky::Catalog catalog = sky::Catalog::load(sky::Catalog::default_path());
   progress.update("simulating", -1.0);
-  const SimulatedDataset sim = simulate(scenario, catalog, o.seed);
-  write_simulation(data_dir, scenario, sim);
+  const sim::SimulatedDataset sim = sim::simulate(scenario, catalog, o.seed);
+  sim::write_simulation(data_dir, scenario, sim);
   progress.done();
   const double sim_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   std::size_t stars = 0;
   for (const StarExposure& e : sim.exposures) stars += e.stars.size();
-  fmt::print("hamilton demo — scenario '{}': {}\n", scenario.name, builtin_scenario_description(scenario.name));
+  fmt::print("hamilton demo — scenario '{}': {}\n", scenario.name, sim::builtin_scenario_description(scenario.name));
   fmt::print("simulated with seed {} and the {} star catalog in {:.2f} s: {} gyro samples, {} exposures, {} stars "
              "({} false)\n\n",
              o.seed, catalog.size(), sim_seconds, sim.gyro.size(), sim.exposures.size(), stars,
              sim.false_stars.size());
 
-  const Dataset data = load_dataset(data_dir, TruthLoading::skip);
+  const io::Dataset data = io::load_dataset(data_dir, io::TruthLoading::skip);
   fs::create_directories(plot_dir);
   std::vector<Row> rows;
   std::vector<fs::path> plots;
@@ -84,7 +84,7 @@ int run_demo(const DemoOptions& o) {
              "RMS x / y / z [\"]", "NEES", "NEES 95% interval", "inside ±3σ x/y/z %", "bias [°/h]", "rejected",
              "time [s]");
   for (const Row& r : rows) {
-    const EvaluationSummary& s = r.s;
+    const evaluation::EvaluationSummary& s = r.s;
     fmt::print("{:<9} {:>9.3f} {:>9.3f} {:>7.3f} {:>7.3f} {:>7.3f} {:>8.2f}    [{:5.2f}, {:5.2f}]   {:>5.1f} {:>5.1f} {:>5.1f} "
                "{:>10.4f} {:>9} {:>8.3f}\n",
                r.method, s.rms_angle_arcsec, s.max_angle_arcsec, s.rms_axis_arcsec.x(), s.rms_axis_arcsec.y(),
@@ -110,7 +110,7 @@ void add_demo(CLI::App& app, Registry& registry) {
       "demo", "Simulate the built-in default scenario, run every estimator, compare them and plot the results");
   sub->add_option("--out", o->out, "Directory for the dataset, the estimates and the plots")->capture_default_str();
   sub->add_option("--scenario", o->scenario, "Built-in scenario (see `hamilton simulate --list`)")
-      ->check(CLI::IsMember(builtin_scenario_names()))
+      ->check(CLI::IsMember(sim::builtin_scenario_names()))
       ->capture_default_str();
   sub->add_option("--seed", o->seed, "Random seed of the simulation")->capture_default_str();
   sub->add_flag("--quiet", o->quiet, "No progress on stderr");

@@ -1,9 +1,9 @@
 #include "commands.hpp"
-#include "pipeline.hpp"
-#include "progress.hpp"
+#include <hamilton/app/pipeline.hpp>
+#include <hamilton/app/progress.hpp>
 
-#include <hamilton/datasets/dataset.hpp>
-#include <hamilton/datasets/error.hpp>
+#include <hamilton/io/dataset.hpp>
+#include <hamilton/core/input_error.hpp>
 
 #include <fmt/core.h>
 #include <nlohmann/json.hpp>
@@ -100,7 +100,7 @@ Outcome run_one(const Job& job, const app::EstimateOptions& options, app::Output
   try {
     auto t0 = std::chrono::steady_clock::now();
     progress.update("reading " + o.dataset, -1.0);
-    const Dataset data = load_dataset(job.dataset, TruthLoading::skip);
+    const io::Dataset data = io::load_dataset(job.dataset, io::TruthLoading::skip);
     o.read_seconds = seconds_since(t0);
     o.result = app::run_estimator(data, options, [&](std::string_view stage, double f) { progress.update(stage, f); });
     t0 = std::chrono::steady_clock::now();

@@ -1,8 +1,8 @@
 #include "commands.hpp"
-#include "report.hpp"
+#include <hamilton/app/report.hpp>
 
-#include <hamilton/datasets/dataset.hpp>
-#include <hamilton/datasets/evaluate.hpp>
+#include <hamilton/io/dataset.hpp>
+#include <hamilton/evaluation/evaluate.hpp>
 
 #include <fmt/core.h>
 #include <nlohmann/json.hpp>
@@ -28,7 +28,7 @@ nlohmann::json vec_json(const Eigen::Vector3d& v) { return nlohmann::json::array
 
 int run_evaluate(const EvaluateOptions& o) {
   const std::filesystem::path dir(o.dataset);
-  const DatasetInfo info = read_dataset_info(dir);
+  const io::DatasetInfo info = io::read_dataset_info(dir);
   if (!info.truth_file) {
     fmt::print(stderr, "hamilton evaluate: error: {}: the dataset has no truth file to evaluate against\n",
                (dir / "dataset.json").string());
@@ -44,9 +44,9 @@ int run_evaluate(const EvaluateOptions& o) {
     plots = write_evaluation_plots(plot_dir, std::filesystem::path(o.estimate).stem().string(), dir / *info.truth_file,
                                    o.estimate, residuals);
   } else {
-    plots.summary = evaluate_estimate(dir / *info.truth_file, o.estimate);
+    plots.summary = evaluation::evaluate_estimate(dir / *info.truth_file, o.estimate);
   }
-  const EvaluationSummary& s = plots.summary;
+  const evaluation::EvaluationSummary& s = plots.summary;
   if (o.json) {
     // Schema: docs/cli-json.md, "evaluate".
     nlohmann::json j;

@@ -4,7 +4,7 @@
 
 #include <hamilton/core/pointing.hpp>
 #include <hamilton/core/quaternion.hpp>
-#include <hamilton/datasets/earth_frames.hpp>
+#include <hamilton/sky/earth_frames.hpp>
 
 #include <fmt/core.h>
 
@@ -128,16 +128,16 @@ int run_point(const PointOptions& o) {
                                                    : "--target and --observer are the same point");
   }
 
-  std::optional<Instant> t;
-  if (!o.time.empty()) t = Instant::from_utc_iso(o.time);
-  EarthOrientation eop;
+  std::optional<sky::Instant> t;
+  if (!o.time.empty()) t = sky::Instant::from_utc_iso(o.time);
+  sky::EarthOrientation eop;
   eop.dut1 = o.dut1;
   if (!o.polar_motion_arcsec.empty()) {
     require_finite(o.polar_motion_arcsec, "--polar-motion-arcsec");
     eop.xp = o.polar_motion_arcsec[0] * kArcsec;
     eop.yp = o.polar_motion_arcsec[1] * kArcsec;
   }
-  const Eigen::Vector3d los_ECI = ecr ? ecr_to_eci(*t, los, eop) : los;
+  const Eigen::Vector3d los_ECI = ecr ? sky::ecr_to_eci(*t, los, eop) : los;
   const GimbalSolution sol = solve_gimbal_angles(gimbal, q_ECI_B, los_ECI);
   const Eigen::Vector3d u_ECI = los_ECI.normalized();
   const Eigen::Vector3d u_B = transform(q_ECI_B, u_ECI);

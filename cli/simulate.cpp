@@ -1,8 +1,8 @@
 #include "commands.hpp"
 
-#include <hamilton/datasets/catalog.hpp>
-#include <hamilton/datasets/error.hpp>
-#include <hamilton/datasets/simulate.hpp>
+#include <hamilton/sky/catalog.hpp>
+#include <hamilton/core/input_error.hpp>
+#include <hamilton/sim/simulate.hpp>
 
 #include <fmt/core.h>
 
@@ -27,9 +27,9 @@ struct SimulateOptions {
 
 // A SCENARIO is a built-in name, else a JSON file. Something that is neither a known name nor
 // looks like a path is a usage error (most likely a mistyped name), reported with the list.
-std::optional<Scenario> resolve(const std::string& arg, int& exit_code) {
-  const std::vector<std::string> names = builtin_scenario_names();
-  if (std::find(names.begin(), names.end(), arg) != names.end()) return builtin_scenario(arg);
+std::optional<sim::Scenario> resolve(const std::string& arg, int& exit_code) {
+  const std::vector<std::string> names = sim::builtin_scenario_names();
+  if (std::find(names.begin(), names.end(), arg) != names.end()) return sim::builtin_scenario(arg);
   std::error_code ec;
   const bool looks_like_file = std::filesystem::exists(arg, ec) || arg.find('/') != std::string::npos ||
                                (arg.size() > 5 && arg.ends_with(".json"));
@@ -41,12 +41,12 @@ std::optional<Scenario> resolve(const std::string& arg, int& exit_code) {
     exit_code = 2;
     return std::nullopt;
   }
-  return read_scenario(arg);
+  return sim::read_scenario(arg);
 }
 
 int run_simulate(const SimulateOptions& o) {
   if (o.list) {
-    for (const std::string& n : builtin_scenario_names()) fmt::print("{:<14} {}\n", n, builtin_scenario_description(n));
+    for (const std::string& n : sim::builtin_scenario_names()) fmt::print("{:<14} {}\n", n, sim::builtin_scenario_description(n));
     return 0;
   }
   if (o.scenario.empty()) {
@@ -54,27 +54,27 @@ int run_simulate(const SimulateOptions& o) {
     return 2;
   }
   int code = 0;
-  const std::optional<Scenario> scenario = resolve(o.scenario, code);
+  const std::optional<sim::Scenario> scenario = resolve(o.scenario, code);
   if (!scenario) return code;
   if (o.print_scenario) {
-    fmt::print("{}", format_scenario(*scenario));
+    fmt::print("{}", sim::format_scenario(*scenario));
     return 0;
   }
   if (o.out.empty()) {
     fmt::print(stderr, "hamilton simulate: error: --out DIR is required\n");
     return 2;
   }
-  const Catalog catalog = o.catalog.empty() ? Catalog::load() : Catalog::load(o.catalog);
-  const SimulatedDataset data = simulate(*scenario, catalog, o.seed);
-  write_simulation(o.out, *scenario, data);
+  const sky::Catalog catalog = o.catalog.empty() ? sky::Catalog::load() : sky::Catalog::load(o.catalog);
+  const sim::SimulatedDataset data = sim::simulate(*scenario, catalog, o.seed);
+  sim::write_simulation(o.out, *scenario, data);
 
   std::size_t stars = 0;
   for (const StarExposure& e : data.exposures) stars += e.stars.size();
   std::size_t sun = 0, earth = 0, empty = 0;
-  for (const ExposureRecord& r : data.schedule) {
-    sun += r.status == ExposureStatus::kSunExcluded;
-    earth += r.status == ExposureStatus::kEarthExcluded;
-    empty += r.status == ExposureStatus::kNoStars;
+  for (const sim::ExposureRecord& r : data.schedule) {
+    sun += r.status == sim::ExposureStatus::kSunExcluded;
+    earth += r.status == sim::ExposureStatus::kEarthExcluded;
+    empty += r.status == sim::ExposureStatus::kNoStars;
   }
   fmt::print("scenario   {} ({:g} s, seed {})\n", scenario->name, scenario->duration, o.seed);
   fmt::print("gyro       {} samples at {:g} Hz\n", data.gyro.size(), scenario->gyro.rate_hz);

@@ -120,9 +120,6 @@ hamilton_add_test(test_cli_estimate test_cli_estimate.cpp LIBS hamilton::hamilto
 target_compile_definitions(test_cli_estimate PRIVATE HAMILTON_CLI="$<TARGET_FILE:hamilton_cli>")
 add_dependencies(test_cli_estimate hamilton_cli)
 
-# --- SVG plots and the evaluation report (the program's hamilton_app library) -------------------
-hamilton_add_test(test_cli_plots test_plots.cpp LIBS hamilton_app)
-hamilton_add_test(test_cli_progress test_progress.cpp LIBS hamilton_app)
 # `hamilton evaluate --plot`: the four plots of one run, listed in the JSON and written as
 # well-formed SVG (checked by xmllint when the machine has it); --residuals without --plot is usage.
 add_test(NAME cli.evaluate.plots

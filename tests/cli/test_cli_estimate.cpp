@@ -2,9 +2,9 @@
 // judged against the simulator's truth with the evaluation library (an independent computation:
 // it reads truth.csv and the written estimate file, nothing of the estimator's internals).
 #include <hamilton/core/quaternion.hpp>
-#include <hamilton/datasets/aem.hpp>
-#include <hamilton/datasets/dataset.hpp>
-#include <hamilton/datasets/evaluate.hpp>
+#include <hamilton/io/aem.hpp>
+#include <hamilton/io/dataset.hpp>
+#include <hamilton/evaluation/evaluate.hpp>
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
@@ -80,7 +80,7 @@ class EstimateCli : public ::testing::Test {
 fs::path EstimateCli::root_;
 fs::path EstimateCli::data_;
 
-std::set<double> exposure_times(const Dataset& d) {
+std::set<double> exposure_times(const io::Dataset& d) {
   std::set<double> t;
   for (const StarExposure& e : d.exposures) t.insert(e.t);
   return t;
@@ -94,12 +94,12 @@ TEST_F(EstimateCli, MekfAndSmootherAreConsistentWithTruthAndTheSmootherIsMoreAcc
   ASSERT_EQ(rts.code, 0) << rts.output;
 
   // One row per distinct exposure time (the filter initializes on the first exposure).
-  const Dataset data = load_dataset(data_);
+  const io::Dataset data = io::load_dataset(data_);
   const std::set<double> times = exposure_times(data);
   for (const char* name : {"mekf.csv", "rts.csv"}) {
-    EstimateReader reader(tmp.path / name);
-    EXPECT_EQ(reader.extra_columns(), kAttitudeCovarianceColumns);
-    EstimateRow row;
+    io::EstimateReader reader(tmp.path / name);
+    EXPECT_EQ(reader.extra_columns(), evaluation::kAttitudeCovarianceColumns);
+    io::EstimateRow row;
     std::size_t n = 0;
     while (reader.next(row)) {
       EXPECT_TRUE(times.count(row.t)) << name << " t=" << row.t;
@@ -108,8 +108,8 @@ TEST_F(EstimateCli, MekfAndSmootherAreConsistentWithTruthAndTheSmootherIsMoreAcc
     EXPECT_EQ(n, times.size()) << name;
   }
 
-  const EvaluationSummary f = evaluate_estimate(data_ / "truth.csv", tmp.path / "mekf.csv");
-  const EvaluationSummary s = evaluate_estimate(data_ / "truth.csv", tmp.path / "rts.csv");
+  const evaluation::EvaluationSummary f = evaluation::evaluate_estimate(data_ / "truth.csv", tmp.path / "mekf.csv");
+  const evaluation::EvaluationSummary s = evaluation::evaluate_estimate(data_ / "truth.csv", tmp.path / "rts.csv");
   EXPECT_TRUE(f.full_covariance);
   for (int i = 0; i < 3; ++i) {
     // ~1200 correlated samples: loose consistency bounds (the Monte Carlo tests are the strict ones).
@@ -128,8 +128,8 @@ TEST_F(EstimateCli, BatchAgreesWithTheSmootherAndIsConsistent) {
   ASSERT_EQ(hamilton("estimate " + q(data_) + " --quiet --method smoother --out " + q(tmp.path / "rts.csv")).code, 0);
   const CliRun b = hamilton("estimate " + q(data_) + " --method batch --out " + q(tmp.path / "batch.csv"));
   ASSERT_EQ(b.code, 0) << b.output;
-  const EvaluationSummary s = evaluate_estimate(data_ / "truth.csv", tmp.path / "rts.csv");
-  const EvaluationSummary e = evaluate_estimate(data_ / "truth.csv", tmp.path / "batch.csv");
+  const evaluation::EvaluationSummary s = evaluation::evaluate_estimate(data_ / "truth.csv", tmp.path / "rts.csv");
+  const evaluation::EvaluationSummary e = evaluation::evaluate_estimate(data_ / "truth.csv", tmp.path / "batch.csv");
   // Two independent fixed-interval methods on the same near-linear problem (docs/batch.md).
   EXPECT_NEAR(e.rms_angle_arcsec, s.rms_angle_arcsec, 0.05 * s.rms_angle_arcsec);
   for (int i = 0; i < 3; ++i) {
@@ -150,16 +150,16 @@ TEST_F(EstimateCli, BatchWindowsAndBiasSegmentsFromTheCommandLine) {
   ASSERT_EQ(b.code, 0) << b.output;
   const nlohmann::json j = nlohmann::json::parse(b.out);
   EXPECT_NE(j["datasets"][0]["summary"].get<std::string>().find("2 windows"), std::string::npos) << b.out;
-  const EvaluationSummary one = evaluate_estimate(data_ / "truth.csv", tmp.path / "one.csv");
-  const EvaluationSummary win = evaluate_estimate(data_ / "truth.csv", tmp.path / "win.csv");
+  const evaluation::EvaluationSummary one = evaluation::evaluate_estimate(data_ / "truth.csv", tmp.path / "one.csv");
+  const evaluation::EvaluationSummary win = evaluation::evaluate_estimate(data_ / "truth.csv", tmp.path / "win.csv");
   EXPECT_NEAR(win.rms_angle_arcsec, one.rms_angle_arcsec, 0.05 * one.rms_angle_arcsec);
   for (int i = 0; i < 3; ++i) EXPECT_GT(win.inside_3sigma_fraction[i], 0.95) << i;
   ASSERT_TRUE(win.rms_bias_error_deg_per_h && one.rms_bias_error_deg_per_h);
   EXPECT_LT(*win.rms_bias_error_deg_per_h, 1.5 * *one.rms_bias_error_deg_per_h);
   // Windows [0, 400] and [200, 600] s (evenly spaced, docs/batch.md). Outside their overlap the
   // bias changes only at 10 s boundaries (t is measured from the first exposure, at 0 s here).
-  EstimateReader reader(tmp.path / "win.csv");
-  EstimateRow row, prev;
+  io::EstimateReader reader(tmp.path / "win.csv");
+  io::EstimateRow row, prev;
   std::size_t rows = 0, changes = 0, off_grid = 0;
   while (reader.next(row)) {
     if (rows > 0 && (row.t < 200.0 || prev.t > 400.0) && row.bias != prev.bias) {
@@ -220,7 +220,7 @@ TEST_F(EstimateCli, FalseStarsAreNamedInTheResidualLog) {
 
 TEST_F(EstimateCli, AtGyroGivesOneRowPerGyroSampleAfterInitialization) {
   TempDir tmp("gyro");
-  const Dataset data = load_dataset(data_);
+  const io::Dataset data = io::load_dataset(data_);
   const double t_init = *exposure_times(data).begin();
   std::set<double> gyro_times;
   for (const GyroSample& g : data.gyro) {
@@ -230,8 +230,8 @@ TEST_F(EstimateCli, AtGyroGivesOneRowPerGyroSampleAfterInitialization) {
     const fs::path out = tmp.path / (std::string(method) + ".csv");
     const CliRun r = hamilton(std::string("estimate ") + q(data_) + " --at gyro --method " + method + " --out " + q(out));
     ASSERT_EQ(r.code, 0) << r.output;
-    EstimateReader reader(out);
-    EstimateRow row;
+    io::EstimateReader reader(out);
+    io::EstimateRow row;
     std::size_t n = 0;
     while (reader.next(row)) {
       EXPECT_TRUE(gyro_times.count(row.t)) << method << " t=" << row.t;
@@ -240,7 +240,7 @@ TEST_F(EstimateCli, AtGyroGivesOneRowPerGyroSampleAfterInitialization) {
     // Rows start at the first gyro time at or after initialization.
     EXPECT_GE(n + 1, gyro_times.size()) << method;
     EXPECT_LE(n, gyro_times.size()) << method;
-    const EvaluationSummary e = evaluate_estimate(data_ / "truth.csv", out);
+    const evaluation::EvaluationSummary e = evaluation::evaluate_estimate(data_ / "truth.csv", out);
     for (int i = 0; i < 3; ++i) EXPECT_GT(e.inside_3sigma_fraction[i], 0.95) << method << " axis " << i;
   }
 }
@@ -250,12 +250,12 @@ TEST_F(EstimateCli, AemOutputCarriesTheSameAttitudes) {
   ASSERT_EQ(hamilton("estimate " + q(data_) + " --quiet --out " + q(tmp.path / "e.csv")).code, 0);
   const CliRun r = hamilton("estimate " + q(data_) + " --quiet --format aem --out " + q(tmp.path / "e.aem"));
   ASSERT_EQ(r.code, 0) << r.output;
-  const DatasetInfo info = read_dataset_info(data_);
-  const AemMessage msg = read_aem(tmp.path / "e.aem", info.epoch);
+  const io::DatasetInfo info = io::read_dataset_info(data_);
+  const io::AemMessage msg = io::read_aem(tmp.path / "e.aem", info.epoch);
   ASSERT_EQ(msg.segments.size(), 1u);
-  const std::vector<AttitudeSample> aem = to_q_inertial_body(msg.segments[0], info.reference_frame);
-  EstimateReader reader(tmp.path / "e.csv");
-  EstimateRow row;
+  const std::vector<AttitudeSample> aem = io::to_q_inertial_body(msg.segments[0], info.reference_frame);
+  io::EstimateReader reader(tmp.path / "e.csv");
+  io::EstimateRow row;
   std::size_t k = 0;
   while (reader.next(row)) {
     ASSERT_LT(k, aem.size());
@@ -271,7 +271,7 @@ TEST_F(EstimateCli, ResidualLogListsEveryStarWithItsVerdict) {
   const CliRun r = hamilton("estimate " + q(data_) + " --quiet --out " + q(tmp.path / "e.csv") + " --residuals " +
                          q(tmp.path / "res.csv"));
   ASSERT_EQ(r.code, 0) << r.output;
-  const Dataset data = load_dataset(data_);
+  const io::Dataset data = io::load_dataset(data_);
   std::size_t stars = 0;
   for (const StarExposure& e : data.exposures) stars += e.stars.size();
   std::ifstream in(tmp.path / "res.csv");

@@ -4,7 +4,7 @@
 // Ceres' own Jacobian, a covariance-form Kalman filter + RTS smoother on the project's gyro error
 // model, the closed-form covariance of a random walk, and the leading-principal-minor test for
 // the epoch at which a matrix stops being positive definite.
-#include <hamilton/estimation/batch/banded_covariance.hpp>
+#include "batch/banded_covariance.hpp"
 #include <hamilton/estimation/models.hpp>
 
 #include <ceres/ceres.h>
@@ -22,7 +22,7 @@
 
 #include "testing/random.hpp"
 
-namespace hamilton {
+namespace hamilton::batch::detail {
 namespace {
 
 using testing::Rng;
@@ -807,4 +807,4 @@ TEST(BandedCovariance, RejectsMalformedInput) {
 }
 
 }  // namespace
-}  // namespace hamilton
+}  // namespace hamilton::batch::detail

@@ -3,7 +3,7 @@
 // differentiation, MinusJacobian·PlusJacobian = I, RightMultiplyByPlusJacobian) at random points and
 // at the inputs that break naive code; and proof that it is not Ceres' EigenQuaternionManifold.
 #include <hamilton/core/manifold.hpp>
-#include <hamilton/estimation/batch/manifold.hpp>
+#include "batch/body_quaternion_manifold.hpp"
 
 #include <ceres/manifold.h>
 #include <ceres/manifold_test_utils.h>
@@ -16,7 +16,7 @@
 
 #include "testing/random.hpp"
 
-namespace hamilton::batch {
+namespace hamilton::batch::detail {
 namespace {
 
 using testing::Rng;
@@ -200,4 +200,4 @@ TEST(BodyQuaternionManifold, JacobiansAreTheCoreAmbientJacobians) {
 }
 
 }  // namespace
-}  // namespace hamilton::batch
+}  // namespace hamilton::batch::detail

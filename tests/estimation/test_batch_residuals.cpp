@@ -8,9 +8,9 @@
 //   * whitening: at the truth with simulated noise the residuals have identity covariance.
 #include <hamilton/core/kinematics.hpp>
 #include <hamilton/core/manifold.hpp>
-#include <hamilton/estimation/batch/manifold.hpp>
-#include <hamilton/estimation/batch/preintegration.hpp>
-#include <hamilton/estimation/batch/residuals.hpp>
+#include "batch/body_quaternion_manifold.hpp"
+#include "batch/preintegration.hpp"
+#include "batch/residuals.hpp"
 #include <hamilton/estimation/models.hpp>
 
 #include <ceres/gradient_checker.h>
@@ -23,7 +23,7 @@
 
 #include "testing/random.hpp"
 
-namespace hamilton::batch {
+namespace hamilton::batch::detail {
 namespace {
 
 using testing::Rng;
@@ -385,4 +385,4 @@ TEST(BiasCosts, RejectBadInput) {
 }
 
 }  // namespace
-}  // namespace hamilton::batch
+}  // namespace hamilton::batch::detail

@@ -14,9 +14,9 @@
 //   * input errors are BatchError.
 #include <hamilton/core/kinematics.hpp>
 #include <hamilton/core/manifold.hpp>
-#include <hamilton/estimation/batch/manifold.hpp>
-#include <hamilton/estimation/batch/preintegration.hpp>
-#include <hamilton/estimation/batch/residuals.hpp>
+#include "batch/body_quaternion_manifold.hpp"
+#include "batch/preintegration.hpp"
+#include "batch/residuals.hpp"
 #include <hamilton/estimation/batch/solver.hpp>
 #include <hamilton/estimation/mekf.hpp>
 #include <hamilton/estimation/smoother.hpp>
@@ -42,6 +42,14 @@
 
 namespace hamilton::batch {
 namespace {
+
+using detail::BodyQuaternionManifold;
+using detail::GyroIntervalCost;
+using detail::PreintegratedRotation;
+using detail::BiasPriorCost;
+using detail::BiasRandomWalkCost;
+using detail::preintegrate_gyro;
+using detail::StarCost;
 
 struct Problem {
   SimData d;

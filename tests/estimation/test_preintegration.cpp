@@ -8,7 +8,7 @@
 //   * composition: (i, m] then (m, j] composes to (i, j].
 #include <hamilton/core/kinematics.hpp>
 #include <hamilton/core/manifold.hpp>
-#include <hamilton/estimation/batch/preintegration.hpp>
+#include "batch/preintegration.hpp"
 #include <hamilton/estimation/models.hpp>
 
 #include <Eigen/Cholesky>
@@ -21,7 +21,7 @@
 
 #include "testing/random.hpp"
 
-namespace hamilton::batch {
+namespace hamilton::batch::detail {
 namespace {
 
 using testing::Rng;
@@ -331,4 +331,4 @@ TEST(Preintegration, ComposesOverASplitEpoch) {
 }
 
 }  // namespace
-}  // namespace hamilton::batch
+}  // namespace hamilton::batch::detail

@@ -3,8 +3,8 @@
 // segments), and the two special cases that banded_covariance.hpp solves by other algorithms: one
 // segment per epoch (block-tridiagonal selected inversion) and one segment (arrow selected
 // inversion). Errors: malformed input and the epoch of a failed pivot.
-#include <hamilton/estimation/batch/banded_covariance.hpp>
-#include <hamilton/estimation/batch/segment_covariance.hpp>
+#include "batch/banded_covariance.hpp"
+#include "batch/segment_covariance.hpp"
 
 #include <Eigen/Dense>
 #include <gtest/gtest.h>
@@ -14,7 +14,7 @@
 #include <random>
 #include <vector>
 
-namespace hamilton {
+namespace hamilton::batch::detail {
 namespace {
 
 template <int r, int c>
@@ -277,4 +277,4 @@ TEST(SegmentedChainCovariance, RejectsMalformedInput) {
 }
 
 }  // namespace
-}  // namespace hamilton
+}  // namespace hamilton::batch::detail

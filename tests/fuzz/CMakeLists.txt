@@ -9,7 +9,7 @@ set(HAMILTON_FUZZ_SECONDS 60 CACHE STRING "Seconds each fuzz target runs under c
 # hamilton_add_fuzzer(NAME SOURCE SEED_DIR)
 function(hamilton_add_fuzzer name source seeds)
   add_executable(${name} ${source})
-  target_link_libraries(${name} PRIVATE hamilton::datasets hamilton_warnings)
+  target_link_libraries(${name} PRIVATE hamilton::io hamilton::sim hamilton_warnings)
   target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR}/tests)
   target_link_options(${name} PRIVATE -fsanitize=fuzzer)
   set(corpus ${CMAKE_CURRENT_BINARY_DIR}/corpus/${name})

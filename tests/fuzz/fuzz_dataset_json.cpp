@@ -1,8 +1,8 @@
 // libFuzzer target: arbitrary bytes as dataset.json. Bad input must be an InputError; anything else
 // is a bug. A document that parses must also survive format → parse unchanged (the writer accepts
 // whatever the reader accepts, and the round trip is exact).
-#include <hamilton/datasets/dataset.hpp>
-#include <hamilton/datasets/error.hpp>
+#include <hamilton/io/dataset.hpp>
+#include <hamilton/core/input_error.hpp>
 
 #include <cstddef>
 #include <cstdint>
@@ -19,14 +19,14 @@ bool same_quaternion(const hamilton::Quaternion& a, const hamilton::Quaternion& 
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   const std::string_view text(reinterpret_cast<const char*>(data), size);
-  hamilton::DatasetInfo info;
+  hamilton::io::DatasetInfo info;
   try {
-    info = hamilton::parse_dataset_info(text);
+    info = hamilton::io::parse_dataset_info(text);
   } catch (const hamilton::InputError&) {
     return 0;
   }
   // Accepted: writing it back must work (no exception at all) and give the same content.
-  const hamilton::DatasetInfo back = hamilton::parse_dataset_info(hamilton::format_dataset_info(info));
+  const hamilton::io::DatasetInfo back = hamilton::io::parse_dataset_info(hamilton::io::format_dataset_info(info));
   bool same = back.name == info.name && back.epoch == info.epoch && back.reference_frame == info.reference_frame &&
               back.gyro_file == info.gyro_file && back.stars_file == info.stars_file &&
               back.truth_file == info.truth_file && same_quaternion(back.gyro.q_B_G, info.gyro.q_B_G) &&

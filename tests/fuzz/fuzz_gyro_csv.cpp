@@ -1,8 +1,8 @@
 // libFuzzer target: arbitrary bytes as gyro.csv. Bad input must be an InputError; anything else
 // (another exception, a crash, a sanitizer report, a sample that breaks the reader's guarantees)
 // is a bug.
-#include <hamilton/datasets/dataset.hpp>
-#include <hamilton/datasets/error.hpp>
+#include <hamilton/io/dataset.hpp>
+#include <hamilton/core/input_error.hpp>
 
 #include <cmath>
 #include <cstddef>
@@ -13,7 +13,7 @@
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   std::istringstream in(std::string(reinterpret_cast<const char*>(data), size));
   try {
-    hamilton::GyroReader reader(in, "gyro.csv");
+    hamilton::io::GyroReader reader(in, "gyro.csv");
     hamilton::GyroSample s;
     bool first = true;
     double last_t = 0.0;

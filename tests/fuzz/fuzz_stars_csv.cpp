@@ -1,7 +1,7 @@
 // libFuzzer target: arbitrary bytes as stars.csv, read against two trackers "st1" and "st2".
 // Bad input must be an InputError; anything else is a bug.
-#include <hamilton/datasets/dataset.hpp>
-#include <hamilton/datasets/error.hpp>
+#include <hamilton/io/dataset.hpp>
+#include <hamilton/core/input_error.hpp>
 
 #include <cmath>
 #include <cstddef>
@@ -21,7 +21,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   }();
   std::istringstream in(std::string(reinterpret_cast<const char*>(data), size));
   try {
-    hamilton::StarReader reader(in, "stars.csv", trackers);
+    hamilton::io::StarReader reader(in, "stars.csv", trackers);
     hamilton::StarExposure e;
     bool first = true;
     double last_t = 0.0;
@@ -31,8 +31,8 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
       if (e.stars.empty() || e.tracker >= trackers.size() || !std::isfinite(e.t)) __builtin_trap();
       if (!first && !(e.t >= last_t)) __builtin_trap();
       for (const auto& s : e.stars) {
-        if (!(std::abs(s.b_S.norm() - 1.0) <= 2 * hamilton::kUnitVectorTolerance)) __builtin_trap();
-        if (!(std::abs(s.r_I.norm() - 1.0) <= 2 * hamilton::kUnitVectorTolerance)) __builtin_trap();
+        if (!(std::abs(s.b_S.norm() - 1.0) <= 2 * hamilton::io::kUnitVectorTolerance)) __builtin_trap();
+        if (!(std::abs(s.r_I.norm() - 1.0) <= 2 * hamilton::io::kUnitVectorTolerance)) __builtin_trap();
         if (!(s.sigma > 0.0) || !std::isfinite(s.sigma)) __builtin_trap();
       }
       first = false;

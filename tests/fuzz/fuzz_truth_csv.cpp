@@ -1,7 +1,7 @@
 // libFuzzer target: arbitrary bytes as truth.csv, and the same bytes as an estimate file (the two
 // quaternion-carrying CSV readers). Bad input must be an InputError; anything else is a bug.
-#include <hamilton/datasets/dataset.hpp>
-#include <hamilton/datasets/error.hpp>
+#include <hamilton/io/dataset.hpp>
+#include <hamilton/core/input_error.hpp>
 
 #include <cmath>
 #include <cstddef>
@@ -14,10 +14,10 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   {
     std::istringstream in(text);
     try {
-      hamilton::TruthReader reader(in, "truth.csv");
+      hamilton::io::TruthReader reader(in, "truth.csv");
       hamilton::AttitudeSample s;
       while (reader.next(s)) {
-        if (!(std::abs(s.q_I_B.norm() - 1.0) <= 2 * hamilton::kQuaternionNormTolerance)) __builtin_trap();
+        if (!(std::abs(s.q_I_B.norm() - 1.0) <= 2 * hamilton::io::kQuaternionNormTolerance)) __builtin_trap();
         if (s.bias.has_value() != reader.has_bias()) __builtin_trap();
         if (s.bias && !s.bias->allFinite()) __builtin_trap();
       }
@@ -27,10 +27,10 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   {
     std::istringstream in(text);
     try {
-      hamilton::EstimateReader reader(in, "estimate.csv");
-      hamilton::EstimateRow r;
+      hamilton::io::EstimateReader reader(in, "estimate.csv");
+      hamilton::io::EstimateRow r;
       while (reader.next(r)) {
-        if (!(std::abs(r.q_I_B.norm() - 1.0) <= 2 * hamilton::kQuaternionNormTolerance)) __builtin_trap();
+        if (!(std::abs(r.q_I_B.norm() - 1.0) <= 2 * hamilton::io::kQuaternionNormTolerance)) __builtin_trap();
         if (r.q_I_B.w() < 0.0 || r.sigma_att.minCoeff() < 0.0 || r.sigma_bias.minCoeff() < 0.0) __builtin_trap();
         if (r.extra.size() != reader.extra_columns().size()) __builtin_trap();
       }

@@ -3,14 +3,14 @@
 // forward pass the output's diagonal blocks hold the inverse Cholesky factors X_k (S_k⁻¹ = X_kᵀX_k)
 // and its upper blocks hold G_k; the backward pass overwrites them in place with Σ_{k,k}, Σ_{k,k+1}.
 // The segmented-bias chain (segment_covariance.hpp) shares the pivot factorization and its tests.
-#include <hamilton/estimation/batch/banded_covariance.hpp>
-#include <hamilton/estimation/batch/segment_covariance.hpp>
+#include "batch/banded_covariance.hpp"
+#include "batch/segment_covariance.hpp"
 
 #include <Eigen/Cholesky>
 
 #include <sstream>
 
-namespace hamilton {
+namespace hamilton::batch::detail {
 namespace {
 
 template <int r, int c>
@@ -409,4 +409,4 @@ HAMILTON_INSTANTIATE_ARROW(6, 6)
 #undef HAMILTON_INSTANTIATE_BANDED
 #undef HAMILTON_INSTANTIATE_ARROW
 
-}  // namespace hamilton
+}  // namespace hamilton::batch::detail

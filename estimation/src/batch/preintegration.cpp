@@ -1,4 +1,4 @@
-#include <hamilton/estimation/batch/preintegration.hpp>
+#include "batch/preintegration.hpp"
 
 #include <hamilton/core/manifold.hpp>
 #include <hamilton/core/rotation.hpp>
@@ -8,7 +8,7 @@
 #include <cmath>
 #include <string>
 
-namespace hamilton::batch {
+namespace hamilton::batch::detail {
 
 Quaternion PreintegratedRotation::corrected(const Eigen::Vector3d& bias_B) const {
   return boxplus(delta_q, Eigen::Vector3d(J_dtheta_b * (bias_B - bias_lin_B)));
@@ -85,4 +85,4 @@ PreintegratedRotation preintegrate_gyro(std::span<const GyroSample> samples, dou
   return out;
 }
 
-}  // namespace hamilton::batch
+}  // namespace hamilton::batch::detail

@@ -1,4 +1,4 @@
-#include <hamilton/estimation/batch/residuals.hpp>
+#include "batch/residuals.hpp"
 
 #include <hamilton/core/manifold.hpp>
 #include <hamilton/core/rotation.hpp>
@@ -9,7 +9,7 @@
 
 #include <cmath>
 
-namespace hamilton::batch {
+namespace hamilton::batch::detail {
 namespace {
 
 template <int Rows>
@@ -167,4 +167,4 @@ bool BiasPriorCost::Evaluate(double const* const* parameters, double* residuals,
   return true;
 }
 
-}  // namespace hamilton::batch
+}  // namespace hamilton::batch::detail

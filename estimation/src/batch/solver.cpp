@@ -4,7 +4,7 @@
 #include "solver_internal.hpp"
 
 #include <hamilton/core/manifold.hpp>
-#include <hamilton/estimation/batch/preintegration.hpp>
+#include "batch/preintegration.hpp"
 #include <hamilton/estimation/mekf.hpp>
 #include <hamilton/estimation/wahba.hpp>
 

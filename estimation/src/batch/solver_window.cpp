@@ -3,11 +3,11 @@
 #include "solver_internal.hpp"
 
 #include <hamilton/core/manifold.hpp>
-#include <hamilton/estimation/batch/banded_covariance.hpp>
-#include <hamilton/estimation/batch/manifold.hpp>
-#include <hamilton/estimation/batch/preintegration.hpp>
-#include <hamilton/estimation/batch/residuals.hpp>
-#include <hamilton/estimation/batch/segment_covariance.hpp>
+#include "batch/banded_covariance.hpp"
+#include "batch/body_quaternion_manifold.hpp"
+#include "batch/preintegration.hpp"
+#include "batch/residuals.hpp"
+#include "batch/segment_covariance.hpp"
 
 #include <ceres/iteration_callback.h>
 #include <ceres/loss_function.h>

@@ -1,11 +1,11 @@
 // Attitude and gyro bias from a recorded dataset with hamilton's MEKF.
-#include <hamilton/datasets/dataset.hpp>
+#include <hamilton/io/dataset.hpp>
 #include <hamilton/estimation/mekf.hpp>
 #include <cstdio>
 
 int main(int argc, char** argv) {
   if (argc != 2) return 2;
-  const hamilton::Dataset d = hamilton::load_dataset(argv[1], hamilton::TruthLoading::skip);
+  const hamilton::io::Dataset d = hamilton::io::load_dataset(argv[1], hamilton::io::TruthLoading::skip);
   hamilton::MekfParameters p;
   p.gyro = d.info.gyro;          // mounting, ARW, RRW, bias prior from dataset.json
   p.trackers = d.info.trackers;  // mountings and default σ

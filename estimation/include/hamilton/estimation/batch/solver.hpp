@@ -1,8 +1,9 @@
 // hamilton — the batch (fixed-interval, nonlinear least-squares) attitude and gyro-bias solver.
 //
 // This header does NOT include Ceres: the solver wraps Ceres in its sources, so callers (the CLI,
-// the tests) see only hamilton value types. It lives in hamilton/estimation/batch/ with the
-// solver's building blocks (manifold.hpp, preintegration.hpp, residuals.hpp, banded_covariance.hpp).
+// the tests) see only hamilton value types. It is the batch solver's only public header; its
+// building blocks (the attitude manifold, preintegration, residuals and the covariance
+// elimination) are private, in estimation/src/batch/ (namespace batch::detail).
 //
 // Conventions (docs/conventions.md, models.hpp, exactly as the MEKF and the RTS smoother):
 //   * attitude q_I_B (B relative to I; maps B-components to I-components), stored [x, y, z, w];

@@ -1,0 +1,229 @@
+#include <hamilton/app/pipeline.hpp>
+
+#include <hamilton/io/aem.hpp>
+#include <hamilton/io/atomic_file.hpp>
+#include <hamilton/core/input_error.hpp>
+#include <hamilton/evaluation/evaluate.hpp>
+#include <hamilton/estimation/smoother.hpp>
+
+#include <fmt/format.h>
+
+#include <chrono>
+#include <stdexcept>
+#include <system_error>
+
+namespace hamilton::app {
+
+Method parse_method(std::string_view name) {
+  if (name == "mekf") return Method::mekf;
+  if (name == "smoother") return Method::smoother;
+  if (name == "batch") return Method::batch;
+  throw std::invalid_argument(fmt::format("unknown method '{}' (expected mekf, smoother or batch)", name));
+}
+
+const char* to_string(Method method) {
+  switch (method) {
+    case Method::mekf: return "mekf";
+    case Method::smoother: return "smoother";
+    case Method::batch: return "batch";
+  }
+  return "?";
+}
+
+MekfParameters mekf_parameters(const io::DatasetInfo& info, bool gating) {
+  MekfParameters p;
+  p.gyro = info.gyro;
+  p.trackers = info.trackers;
+  p.gating = gating;
+  return p;
+}
+
+namespace {
+
+io::EstimateRow make_row(double t, const Quaternion& q, const Eigen::Vector3d& bias, const Matrix6d& P) {
+  io::EstimateRow r;
+  r.t = t;
+  r.q_I_B = q;
+  r.bias = bias;
+  // A covariance that lost its last digits of positivity must not turn into a NaN σ.
+  for (int i = 0; i < 3; ++i) {
+    r.sigma_att[i] = std::sqrt(std::max(P(i, i), 0.0));
+    r.sigma_bias[i] = std::sqrt(std::max(P(3 + i, 3 + i), 0.0));
+  }
+  r.extra = {P(0, 1), P(0, 2), P(1, 2)};
+  return r;
+}
+
+// Appends a row, letting a later estimate at the same time replace the earlier one (the MEKF emits
+// the propagated state at a gyro time before the update at that time).
+void push_row(std::vector<io::EstimateRow>& rows, io::EstimateRow row) {
+  if (!rows.empty() && rows.back().t == row.t) {
+    rows.back() = std::move(row);
+  } else {
+    rows.push_back(std::move(row));
+  }
+}
+
+bool is_rejection(Verdict v) { return v != Verdict::accepted && v != Verdict::used_for_initialization; }
+
+// Runs the MEKF over the dataset in time order. `on_epochs` receives the epochs as they are drained
+// (bounded memory for long records).
+template <typename OnEpochs>
+void run_mekf(const io::Dataset& data, const MekfParameters& params, const ProgressFn& progress, OnEpochs&& on_epochs) {
+  Mekf filter(params);
+  const std::vector<GyroSample>& gyro = data.gyro;
+  const std::vector<StarExposure>& exposures = data.exposures;
+  std::size_t next = 0;
+  const std::size_t report_every = 4096;
+  for (std::size_t k = 0; k < gyro.size(); ++k) {
+    // A measurement waits in the filter for the gyro sample whose interval contains it.
+    while (next < exposures.size() && exposures[next].t <= gyro[k].t) filter.add_exposure(exposures[next++]);
+    filter.add_gyro(gyro[k]);
+    if (k % report_every == 0) {
+      on_epochs(filter.take_epochs());
+      if (progress) progress("filtering", static_cast<double>(k) / static_cast<double>(gyro.size()));
+    }
+  }
+  while (next < exposures.size()) filter.add_exposure(exposures[next++]);
+  filter.finish();
+  on_epochs(filter.take_epochs());
+  if (progress) progress("filtering", 1.0);
+}
+
+void collect_records(const MekfEpoch& e, const io::DatasetInfo& info, EstimateResult& result, bool keep) {
+  for (const MeasurementRecord& m : e.records) {
+    if (m.kind != MeasurementKind::star) continue;
+    const bool rejected = is_rejection(m.verdict);
+    ++(rejected ? result.stars_rejected : result.stars_used);
+    if (!keep) continue;
+    StarResidual s;
+    s.t = m.t;
+    s.tracker = m.tracker;
+    s.index = m.index;
+    s.star_id = m.star_id;
+    s.residual = m.residual.head<2>();
+    s.sigma = m.sigma;
+    s.nis = m.nis;
+    s.rejected = rejected;
+    s.verdict = to_string(m.verdict);
+    result.residuals.push_back(std::move(s));
+  }
+  (void)info;
+}
+
+EstimateResult run_filter_or_smoother(const io::Dataset& data, const EstimateOptions& options, const ProgressFn& progress) {
+  EstimateResult result;
+  MekfParameters params = mekf_parameters(data.info, options.gating);
+  const bool smoother = options.method == Method::smoother;
+  params.output_gyro_samples = !smoother && options.at == OutputTimes::gyro;
+  RtsSmoother rts(params.gyro);
+  std::size_t measurement_epochs = 0;
+  run_mekf(data, params, progress, [&](std::vector<MekfEpoch> epochs) {
+    for (const MekfEpoch& e : epochs) {
+      if (e.kind == MekfEpoch::Kind::measurement) {
+        ++measurement_epochs;
+        // The first initialization is not a re-initialization.
+        if (e.reinitialized && measurement_epochs > 1) ++result.reinitializations;
+        collect_records(e, data.info, result, options.collect_residuals);
+      }
+      if (smoother) {
+        rts.add(e);
+        continue;
+      }
+      const bool wanted = options.at == OutputTimes::exposures ? e.kind == MekfEpoch::Kind::measurement
+                                                                : true;
+      // With --at gyro a measurement epoch between two gyro samples is not an output time, but one
+      // at a gyro time replaces that time's propagated row.
+      if (!wanted) continue;
+      if (options.at == OutputTimes::gyro && e.kind == MekfEpoch::Kind::measurement &&
+          (result.rows.empty() || result.rows.back().t != e.t)) {
+        continue;
+      }
+      push_row(result.rows, make_row(e.t, e.q_I_B, e.bias_B, e.P));
+    }
+  });
+  if (measurement_epochs == 0 || (smoother ? rts.size() == 0 : result.rows.empty())) {
+    throw std::invalid_argument(
+        "no star exposure could initialize the filter (need an exposure with at least two usable, "
+        "non-collinear stars inside the gyro record)");
+  }
+  if (smoother) {
+    if (progress) progress("smoothing", 0.0);
+    const std::vector<SmoothedEpoch> smoothed = rts.smooth();
+    if (options.at == OutputTimes::exposures) {
+      result.rows.reserve(smoothed.size());
+      for (const SmoothedEpoch& s : smoothed) push_row(result.rows, make_row(s.t, s.q_I_B, s.bias_B, s.P));
+    } else {
+      const std::vector<SmoothedEpoch> at_gyro = rts.smooth_at(data.gyro, smoothed);
+      result.rows.reserve(at_gyro.size());
+      for (const SmoothedEpoch& s : at_gyro) push_row(result.rows, make_row(s.t, s.q_I_B, s.bias_B, s.P));
+    }
+    if (progress) progress("smoothing", 1.0);
+  }
+  result.solver_summary = fmt::format("{} measurement epochs, {} stars used, {} rejected, {} re-initializations",
+                                      measurement_epochs, result.stars_used, result.stars_rejected,
+                                      result.reinitializations);
+  return result;
+}
+
+}  // namespace
+
+// pipeline_batch.cpp
+EstimateResult run_batch(const io::Dataset& data, const EstimateOptions& options, const ProgressFn& progress);
+
+EstimateResult run_estimator(const io::Dataset& data, const EstimateOptions& options, const ProgressFn& progress) {
+  if (data.gyro.size() < 2) throw std::invalid_argument("the gyro record has fewer than two samples");
+  if (data.exposures.empty()) throw std::invalid_argument("the dataset has no star exposures");
+  const auto start = std::chrono::steady_clock::now();
+  EstimateResult result = options.method == Method::batch ? run_batch(data, options, progress)
+                                                          : run_filter_or_smoother(data, options, progress);
+  result.estimate_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return result;
+}
+
+void write_estimate(const std::filesystem::path& path, const io::DatasetInfo& info, const EstimateResult& result,
+                    OutputFormat format) {
+  if (format == OutputFormat::aem) {
+    std::vector<AttitudeSample> samples;
+    samples.reserve(result.rows.size());
+    for (const io::EstimateRow& r : result.rows) samples.push_back({r.t, r.q_I_B, r.bias});
+    io::AemWriteOptions o;
+    o.inertial_frame = info.reference_frame;
+    o.header_comments = {"hamilton estimate of q_I_B (REF_FRAME_A = inertial, REF_FRAME_B = body)"};
+    try {
+      io::write_aem_file(path, samples, info.epoch, o);
+    } catch (const std::invalid_argument& e) {
+      throw InputError(path.string(), 0, e.what());
+    }
+    return;
+  }
+  try {
+    io::EstimateWriter writer(path, evaluation::kAttitudeCovarianceColumns);
+    for (const io::EstimateRow& r : result.rows) writer.write(r);
+    writer.commit();
+  } catch (const std::system_error& e) {
+    throw InputError(path.string(), 0, e.what());
+  }
+}
+
+void write_residuals(const std::filesystem::path& path, const io::DatasetInfo& info,
+                     const std::vector<StarResidual>& residuals) {
+  try {
+    io::AtomicFile file(path);
+    std::ostream& out = file.stream();
+    out << "t,tracker,index,star_id,res_x,res_y,sigma,nis,rejected,verdict\n";
+    std::string line;
+    for (const StarResidual& s : residuals) {
+      line.clear();
+      const std::string& tracker = s.tracker < info.trackers.size() ? info.trackers[s.tracker].id : "?";
+      fmt::format_to(std::back_inserter(line), "{},{},{},{},{},{},{},{},{},{}\n", s.t, tracker, s.index, s.star_id,
+                     s.residual.x(), s.residual.y(), s.sigma, s.nis, s.rejected ? 1 : 0, s.verdict);
+      out << line;
+    }
+    file.commit();
+  } catch (const std::system_error& e) {
+    throw InputError(path.string(), 0, e.what());
+  }
+}
+
+}  // namespace hamilton::app

@@ -1,0 +1,72 @@
+// hamilton — marginal covariances of the batch solver's information matrix when one gyro-bias
+// block is shared by a segment of consecutive epochs (BatchOptions::bias_segment_seconds), in O(N)
+// time and memory.
+//
+// The state (units and conventions of docs/conventions.md): an attitude error δθ_k ∈ ℝ³ (body
+// frame, full angle [rad]) per epoch k = 0…N−1, and a bias error δb_j ∈ ℝ³ [rad/s] per segment
+// j = 0…M−1. Segment j holds the epochs [begin_j, begin_{j+1}) (begin_0 = 0, begin_M = N); epoch k
+// lies in segment s(k). The factors (whitened Gauss–Newton information blocks, each symmetric PSD):
+//   * star information on δθ_k alone (3×3);
+//   * one gyro interval per k = 0…N−2 on (δθ_k, δθ_{k+1}, δb_{s(k)}) (9×9, in that order): the
+//     interval from epoch k to k+1 uses the bias of the segment of its START epoch;
+//   * one bias random walk per j = 0…M−2 on (δb_j, δb_{j+1}) (6×6, in that order);
+//   * a prior on δb_0 (3×3).
+// With one segment per epoch this is the block-tridiagonal case of banded_covariance.hpp, with one
+// segment the arrow case; in between, neither shape applies: a bias block couples every attitude
+// of its segment, and ordering by time gives a band as wide as a segment.
+//
+// Algorithm: Gaussian elimination along time, keeping only the "frontier" x_k = [δθ_k; δb_{s(k)}]
+// (6), i.e. the information form of the Rauch–Tung–Striebel smoother for the degenerate chain in
+// which the bias is constant inside a segment (Rue & Held, "Gaussian Markov Random Fields", 2005,
+// §2.4: elimination order = time, the separator of the past and the future is x_k).
+//   Forward, k = 0…N−2: the joint information of the frontier and the next epoch's variables is
+//      Y_k (the information of x_k given epochs 0…k) + interval k (+ random walk s(k) and the new
+//      bias if s(k+1) ≠ s(k)) + star information at k+1;
+//   its eliminated part e (δθ_k, plus δb_{s(k)} at a segment change) has, given the rest r =
+//   x_{k+1}, the conditional e = G_k r + ε, Cov ε = M_k⁻¹ (M_k the e-block, G_k = −M_k⁻¹ N_k),
+//   and Y_{k+1} = R_k − N_kᵀ M_k⁻¹ N_k is its Schur complement.
+//   Backward: Σ_{N−1} = Y_{N−1}⁻¹, and for k = N−2…0
+//      Cov(e) = M_k⁻¹ + G_k Σ_{k+1} G_kᵀ,  Cov(e, x_{k+1}) = G_k Σ_{k+1},
+//   from which Σ_k = Cov(x_k) and Cov(x_k, x_{k+1}) are read off (inside a segment the bias is
+//   shared, so its rows come from Σ_{k+1}).
+//   Every M_k and the last Y are factored by Cholesky after scaling to unit diagonal; Schur
+//   complements are formed as Gram matrices of the triangular factor (as in banded_covariance.hpp),
+//   and pivots are tested the same way (BandedCovarianceOptions::pivot_tolerance).
+//   Cost O(N) with 9×9 and 12×12 dense blocks; memory O(N): the inputs, the outputs and one 6×6
+//   G_k and M_k⁻¹ per epoch.
+#pragma once
+
+#include "batch/banded_covariance.hpp"
+
+#include <Eigen/Core>
+
+#include <cstddef>
+#include <vector>
+
+namespace hamilton::batch::detail {
+
+/// The information of the segmented-bias chain described at the top of this header.
+/// Invariants expected (BandedShapeError otherwise): N = star.size() ≥ 1; interval.size() = N − 1;
+/// segment_begin strictly increasing, segment_begin[0] = 0, last entry < N (M = size ≥ 1);
+/// walk.size() = M − 1; every entry finite.
+struct SegmentedChainInformation {
+  std::vector<Eigen::Matrix3d> star;                  ///< information on δθ_k, k = 0…N−1
+  std::vector<Eigen::Matrix<double, 9, 9>> interval;  ///< on (δθ_k, δθ_{k+1}, δb_{s(k)}), k = 0…N−2
+  std::vector<std::size_t> segment_begin;             ///< first epoch of each segment
+  std::vector<Eigen::Matrix<double, 6, 6>> walk;      ///< on (δb_j, δb_{j+1}), j = 0…M−2
+  Eigen::Matrix3d prior = Eigen::Matrix3d::Zero();    ///< information on δb_0
+};
+
+/// Blocks of Σ = Λ⁻¹ for the frontier states x_k = [δθ_k; δb_{s(k)}].
+struct SegmentedChainCovariance {
+  std::vector<Eigen::Matrix<double, 6, 6>> marginal;  ///< Cov(x_k), k = 0…N−1 (symmetric)
+  std::vector<Eigen::Matrix<double, 6, 6>> cross;     ///< Cov(x_k, x_{k+1}), k = 0…N−2
+};
+
+/// The marginal and neighbouring cross covariances of the segmented-bias chain, exactly, in O(N).
+/// Throws BandedShapeError on malformed input and NotPositiveDefiniteError with the epoch index of
+/// the failed pivot (in_border() = false) when Λ is not numerically positive definite.
+SegmentedChainCovariance segmented_chain_covariance(const SegmentedChainInformation& information,
+                                                    const BandedCovarianceOptions& options = {});
+
+}  // namespace hamilton::batch::detail

@@ -1,0 +1,154 @@
+#include <hamilton/evaluation/evaluate.hpp>
+
+#include <hamilton/core/kinematics.hpp>
+#include <hamilton/core/manifold.hpp>
+#include <hamilton/core/input_error.hpp>
+
+#include <Eigen/Cholesky>
+
+#include <algorithm>
+#include <cmath>
+
+namespace hamilton::evaluation {
+
+namespace {
+
+constexpr double kArcsecPerRad = 180.0 / M_PI * 3600.0;
+constexpr double kDegPerHourPerRadPerSec = 180.0 / M_PI * 3600.0;
+
+double chi2_quantile_wilson_hilferty(double k, double z) {
+  const double a = 2.0 / (9.0 * k);
+  const double c = 1.0 - a + z * std::sqrt(a);
+  return k * c * c * c;
+}
+
+}  // namespace
+
+std::pair<double, double> mean_nees_interval(std::size_t n, int dof, double alpha) {
+  const double k = static_cast<double>(n) * dof;
+  if (k <= 0) return {0.0, 0.0};
+  // Standard normal quantile for 1 − alpha/2 by a rational approximation (Abramowitz & Stegun 26.2.23).
+  const double p = alpha / 2.0;
+  const double t = std::sqrt(-2.0 * std::log(p));
+  const double z = t - (2.515517 + 0.802853 * t + 0.010328 * t * t) / (1.0 + 1.432788 * t + 0.189269 * t * t +
+                                                                        0.001308 * t * t * t);
+  return {chi2_quantile_wilson_hilferty(k, -z) / static_cast<double>(n),
+          chi2_quantile_wilson_hilferty(k, z) / static_cast<double>(n)};
+}
+
+EvaluationSummary evaluate_estimate(const std::filesystem::path& truth_csv, const std::filesystem::path& estimate_csv,
+                                    const std::function<void(const EvaluationPoint&)>& on_point) {
+  io::TruthReader truth(truth_csv);
+  io::EstimateReader estimate(estimate_csv);
+
+  // Locate the optional covariance columns once.
+  std::optional<std::size_t> cov_col[3];
+  const auto& extra = estimate.extra_columns();
+  for (int i = 0; i < 3; ++i) {
+    const auto it = std::find(extra.begin(), extra.end(), kAttitudeCovarianceColumns[i]);
+    if (it != extra.end()) cov_col[i] = static_cast<std::size_t>(it - extra.begin());
+  }
+  const bool full = cov_col[0] && cov_col[1] && cov_col[2];
+
+  EvaluationSummary s;
+  s.full_covariance = full;
+  AttitudeSample before, after;
+  // before's bias as a plain flag and vector: g++ 12 -O3 reports a false maybe-uninitialized for
+  // arithmetic on a copied optional<Eigen::Vector3d>.
+  bool before_has_bias = false;
+  Eigen::Vector3d before_bias = Eigen::Vector3d::Zero();
+  bool have_before = false, have_after = truth.next(after);
+  double sum_angle2 = 0, sum_nees = 0;
+  Eigen::Vector3d sum_axis2 = Eigen::Vector3d::Zero(), sum_sigma2 = Eigen::Vector3d::Zero();
+  Eigen::Vector3d inside = Eigen::Vector3d::Zero(), sum_bias2 = Eigen::Vector3d::Zero();
+  double max_bias = 0;
+  bool bias_known = truth.has_bias();
+
+  io::EstimateRow row;
+  while (estimate.next(row)) {
+    // Advance the truth so that before.t ≤ row.t ≤ after.t.
+    while (have_after && after.t < row.t) {
+      before = after;
+      before_has_bias = after.bias.has_value();
+      if (before_has_bias) before_bias = *after.bias;
+      have_before = true;
+      have_after = truth.next(after);
+    }
+    // A plain flag and vector rather than std::optional: g++ 12 reports a false maybe-uninitialized
+    // for optional<Eigen::Vector3d> here.
+    Quaternion ref_q = Quaternion::identity();
+    bool ref_has_bias = false;
+    Eigen::Vector3d ref_bias = Eigen::Vector3d::Zero();
+    if (have_after && after.t == row.t) {
+      ref_q = after.q_I_B;
+      if (after.bias) {
+        ref_has_bias = true;
+        ref_bias = *after.bias;
+      }
+    } else if (have_before && have_after) {
+      const double f = (row.t - before.t) / (after.t - before.t);
+      ref_q = slerp(before.q_I_B, after.q_I_B, f);
+      if (before_has_bias && after.bias) {
+        ref_has_bias = true;
+        ref_bias = (1 - f) * before_bias + f * *after.bias;
+      }
+    } else {
+      ++s.skipped_outside_truth;
+      continue;
+    }
+
+    EvaluationPoint p;
+    p.t = row.t;
+    p.dtheta = boxminus(ref_q, row.q_I_B);
+    p.sigma_att = row.sigma_att;
+    p.sigma_bias = row.sigma_bias;
+    Eigen::Matrix3d P = row.sigma_att.cwiseAbs2().asDiagonal();
+    if (full) {
+      P(0, 1) = P(1, 0) = row.extra[*cov_col[0]];
+      P(0, 2) = P(2, 0) = row.extra[*cov_col[1]];
+      P(1, 2) = P(2, 1) = row.extra[*cov_col[2]];
+    }
+    const Eigen::LDLT<Eigen::Matrix3d> ldlt(P);
+    if (ldlt.info() != Eigen::Success || !ldlt.isPositive() || ldlt.vectorD().minCoeff() <= 0) {
+      throw InputError(estimate_csv.string(), estimate.line(), "attitude covariance is not positive definite");
+    }
+    p.nees_att = p.dtheta.dot(ldlt.solve(p.dtheta));
+    if (ref_has_bias) {
+      p.bias_error = ref_bias - row.bias;
+    } else {
+      bias_known = false;
+    }
+
+    ++s.samples;
+    const double angle = p.dtheta.norm();
+    sum_angle2 += angle * angle;
+    s.max_angle_arcsec = std::max(s.max_angle_arcsec, angle * kArcsecPerRad);
+    sum_axis2 += p.dtheta.cwiseAbs2();
+    sum_sigma2 += p.sigma_att.cwiseAbs2();
+    for (int i = 0; i < 3; ++i) inside[i] += std::abs(p.dtheta[i]) <= 3 * p.sigma_att[i] ? 1 : 0;
+    sum_nees += p.nees_att;
+    if (p.bias_error) {
+      sum_bias2 += p.bias_error->cwiseAbs2();
+      max_bias = std::max(max_bias, p.bias_error->norm());
+    }
+    if (on_point) on_point(p);
+  }
+  if (s.samples == 0) {
+    throw InputError(estimate_csv.string(), 0, "no estimate time lies within the time span of " + truth_csv.string());
+  }
+  const double n = static_cast<double>(s.samples);
+  s.rms_angle_arcsec = std::sqrt(sum_angle2 / n) * kArcsecPerRad;
+  s.rms_axis_arcsec = (sum_axis2 / n).cwiseSqrt() * kArcsecPerRad;
+  s.mean_sigma_axis_arcsec = (sum_sigma2 / n).cwiseSqrt() * kArcsecPerRad;
+  s.inside_3sigma_fraction = inside / n;
+  s.mean_nees_att = sum_nees / n;
+  std::tie(s.nees_interval_low, s.nees_interval_high) = mean_nees_interval(s.samples, 3);
+  if (bias_known) {
+    s.rms_bias_axis_deg_per_h = (sum_bias2 / n).cwiseSqrt() * kDegPerHourPerRadPerSec;
+    s.rms_bias_error_deg_per_h = std::sqrt(sum_bias2.sum() / n) * kDegPerHourPerRadPerSec;
+    s.max_bias_error_deg_per_h = max_bias * kDegPerHourPerRadPerSec;
+  }
+  return s;
+}
+
+}  // namespace hamilton::evaluation

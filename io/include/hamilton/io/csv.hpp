@@ -1,0 +1,146 @@
+// hamilton — the strict CSV dialect shared by every CSV file the project reads or writes
+// (gyro.csv, stars.csv, truth.csv, estimate output, and any other tabular input).
+//
+// The dialect (docs/dataset-format.md states it for users):
+//   * Line 1 is a header of column names; every later line is one record. Lines are numbered
+//     from 1, the header included, and every error names FILE:LINE.
+//   * Fields are separated by ',' and are never quoted: a field cannot contain ',' or a line
+//     break, and a field that starts with '"' is rejected. There are no comments and no blank
+//     lines; a blank line is an error, not a separator.
+//   * Every line, the last one included, ends with '\n'. A last line without it is reported as
+//     truncated (a writer that stopped midway). "\r\n" is tolerated (the '\r' is dropped); a '\r'
+//     anywhere else is an invalid character.
+//   * A UTF-8 byte-order mark is rejected (it would silently corrupt the first column name).
+//   * Every record has exactly as many fields as the header. Fields are empty only in the
+//     columns a reader declares as "may be empty".
+//   * Numbers are decimal or scientific ("1", "-0.25", "1.5e-7", "1E+3"), parsed with
+//     fast_float; the whole field must be a number: no surrounding spaces, no leading '+',
+//     no hexadecimal, no "nan"/"inf" and no values that overflow a double.
+//   * A line is at most kMaxLineLength bytes, so a reader's memory is bounded whatever the input.
+//
+// Readers stream: a Reader holds one line and one read block (kReadBlock) at a time, so memory
+// does not grow with the file length.
+// Writers format numbers with the shortest decimal form that reads back to the same double
+// (bit for bit, -0.0 included).
+#pragma once
+
+#include <cstddef>
+#include <filesystem>
+#include <iosfwd>
+#include <memory>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+namespace hamilton::io::csv {
+
+/// Longest line a reader accepts, in bytes, without its line break.
+inline constexpr std::size_t kMaxLineLength = 64 * 1024;
+/// Bytes a reader takes from its stream at a time: it never holds more than this much input
+/// ahead of the record it returns (plus that record's line).
+inline constexpr std::size_t kReadBlock = 256 * 1024;
+
+/// What the header of a file must look like.
+struct HeaderSpec {
+  /// Columns that must come first, exactly in this order.
+  std::vector<std::string> required = {};
+  /// Columns that may follow the required ones, in any order, each at most once.
+  std::vector<std::string> optional = {};
+  /// When true, any other (non-empty, unique) name is accepted after the required columns;
+  /// when false, such a name is reported as an unknown column.
+  bool allow_extra = false;
+  /// Columns whose fields may be empty; an empty field anywhere else is an error.
+  std::vector<std::string> may_be_empty = {};
+};
+
+/// Why a text is not a number (see parse_number).
+enum class NumberError { kNone, kEmpty, kSyntax, kNonFinite, kOutOfRange };
+
+/// Parses the whole of `text` as a finite double (the dialect's number syntax, above).
+/// Returns kNone and sets `value` on success; on failure `value` is unspecified.
+NumberError parse_number(std::string_view text, double& value);
+
+/// Why a text cannot be written as a text field; nullopt when it can. A text field is
+/// non-empty (unless `allow_empty`), has no ',', '"', control character (below 0x20, 0x7F) and no
+/// leading or trailing space.
+std::optional<std::string> text_field_problem(std::string_view text, bool allow_empty = false);
+
+/// Appends the shortest decimal form of `value` that parses back to the same double
+/// (fmt's "{}": e.g. "0.1", "1e-07", "-0"). Precondition: `value` is finite (the caller checks;
+/// a writer never emits NaN or Inf).
+void append_number(std::string& out, double value);
+
+/// A streaming reader of one CSV file in the dialect above.
+///
+/// Typical use:
+///   csv::Reader r = csv::Reader::open(path);
+///   r.read_header({.required = {"t", "x"}});
+///   while (r.next()) { double t = r.number(0); ... }
+///
+/// Every problem is thrown as hamilton::InputError with file name, 1-based line and, for a
+/// field, the column name.
+class Reader {
+ public:
+  /// Reads from `in`, which must outlive the reader. `file_name` is used in error messages.
+  Reader(std::istream& in, std::string file_name);
+  /// Opens `file` for reading. Throws InputError(file, 0, ...) when it cannot be opened.
+  static Reader open(const std::filesystem::path& file);
+
+  Reader(Reader&&) noexcept;
+  Reader& operator=(Reader&&) noexcept;
+  Reader(const Reader&) = delete;
+  Reader& operator=(const Reader&) = delete;
+  ~Reader();
+
+  /// Reads and checks line 1 against `spec`. Must be called once, before next().
+  /// Errors: empty file, byte-order mark, missing header (line 1 starts with a number), missing
+  /// or misplaced required column, unknown or duplicate column, empty column name.
+  void read_header(const HeaderSpec& spec);
+
+  /// The column names of the header, in file order.
+  const std::vector<std::string>& columns() const { return columns_; }
+  /// Index of column `name`, or nullopt when the header does not have it.
+  std::optional<std::size_t> column(std::string_view name) const;
+
+  /// Reads the next record. Returns false at the end of the input (after a final '\n').
+  /// Errors: truncated last line, blank line, line too long, wrong number of fields, empty field.
+  bool next();
+
+  /// Line number of the current record (after next()), or of the header (after read_header()).
+  std::size_t line() const { return line_; }
+  /// Raw text of field `i` of the current record (0 ≤ i < columns().size()).
+  std::string_view field(std::size_t i) const;
+  /// Field `i` as a finite double; errors name the column: not a number, NaN/Inf, out of range.
+  double number(std::size_t i) const;
+  /// Field `i` as a text value (see text_field_problem); errors name the column.
+  std::string_view text(std::size_t i) const;
+
+  /// Throws InputError(file, line(), message).
+  [[noreturn]] void fail(std::string_view message) const;
+  /// Throws InputError(file, line(), "column 'NAME': " + message).
+  [[noreturn]] void fail(std::size_t column, std::string_view message) const;
+
+  const std::string& file_name() const { return file_name_; }
+
+ private:
+  // Reads one physical line into line_text_; false at a clean end of input.
+  bool read_line();
+
+  std::unique_ptr<std::istream> owned_;  // set when the reader opened the file itself
+  std::istream* in_ = nullptr;
+  std::string file_name_;
+  std::size_t line_ = 0;
+  bool header_read_ = false;
+  std::vector<std::string> columns_;
+  std::vector<bool> may_be_empty_;
+  std::string line_text_;
+  // Block buffer over the stream: lines are found with memchr instead of a virtual call per byte.
+  // Bounded (kReadBlock bytes), so memory still does not grow with the file.
+  std::vector<char> block_;
+  std::size_t block_pos_ = 0;
+  std::size_t block_end_ = 0;
+  std::vector<std::size_t> field_begin_;  // offsets into line_text_; one past the end at back()
+};
+
+}  // namespace hamilton::io::csv

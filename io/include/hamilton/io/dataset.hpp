@@ -1,0 +1,325 @@
+// hamilton — reader and writer of the recorded dataset format `hamilton-dataset/1`, and of the
+// estimate output file. The format is a public contract (docs/dataset-format.md describes it and
+// every error the readers report). Units are SI (s, rad, rad/s); quaternions are scalar-last
+// [x, y, z, w], q_A_B maps B-components to A-components (docs/conventions.md).
+//
+// A dataset is one directory:
+//   dataset.json  metadata: format, epoch, frame, gyro model, star trackers, file names
+//   gyro.csv      t,wx,wy,wz                         (GyroReader / GyroWriter)
+//   stars.csv     t,tracker,bx,by,bz,rx,ry,rz[,sigma][,star_id]  (StarReader / StarWriter)
+//   truth.csv     t,qx,qy,qz,qw[,bx,by,bz]           (optional; TruthReader / TruthWriter)
+//
+// Reading. Every problem in an input file is thrown as hamilton::InputError whose what() is
+// "FILE:LINE: message" (line 0, "FILE: message", when no line applies), naming the column where
+// one applies. No other exception type escapes a reader for bad input (std::bad_alloc aside).
+// The CSV readers stream: they hold one row (StarReader: one exposure and one row of look-ahead),
+// so memory does not grow with the file length. Values are returned exactly as written in the
+// file: unit vectors and quaternions are checked against a tolerance, not renormalized.
+//
+// Writing. Each file is written through AtomicFile: under its final name it is either the old
+// file or the complete new one. Numbers are written in the shortest form that reads back to the
+// same double, so write → read reproduces every double bit for bit. A writer refuses (throws
+// std::invalid_argument, leaving no file) data its reader would reject, so whatever it writes
+// can be read back. Errors of the file system are std::system_error.
+#pragma once
+
+#include <hamilton/core/quaternion.hpp>
+#include <hamilton/io/atomic_file.hpp>
+#include <hamilton/io/csv.hpp>
+#include <hamilton/estimation/measurements.hpp>
+
+#include <Eigen/Core>
+
+#include <cstddef>
+#include <filesystem>
+#include <iosfwd>
+#include <map>
+#include <optional>
+#include <span>
+#include <string>
+#include <string_view>
+#include <vector>
+
+namespace hamilton::io {
+
+/// The value of dataset.json's "format" key this library reads and writes.
+inline constexpr std::string_view kDatasetFormat = "hamilton-dataset/1";
+
+/// Largest |‖v‖ − 1| accepted for the unit vectors b and r of stars.csv.
+inline constexpr double kUnitVectorTolerance = 1e-6;
+/// Largest |‖q‖ − 1| accepted for any quaternion read (dataset.json mountings, truth, estimates).
+inline constexpr double kQuaternionNormTolerance = 1e-6;
+/// Largest dataset.json accepted, in bytes, and deepest nesting of its arrays and objects.
+inline constexpr std::size_t kMaxJsonBytes = 16 * 1024 * 1024;
+inline constexpr std::size_t kMaxJsonDepth = 64;
+
+/// The content of dataset.json.
+struct DatasetInfo {
+  std::string name;                        ///< free-form name of the record
+  std::string epoch;                       ///< UTC instant of t = 0, "YYYY-MM-DDThh:mm:ss[.fff]Z"
+  std::string reference_frame;             ///< frame I of the catalog vectors and of the attitude
+  std::string gyro_file = "gyro.csv";      ///< plain file name inside the dataset directory
+  GyroModel gyro;                          ///< mounting q_B_G (default identity) and noise model
+  std::vector<StarTracker> trackers;       ///< at least one; ids unique
+  std::string stars_file = "stars.csv";    ///< plain file name inside the dataset directory
+  std::optional<std::string> truth_file;   ///< present when the dataset has truth.csv
+};
+
+/// Parses the text of a dataset.json; `file_name` is used in error messages. Checks everything
+/// except that the referenced files exist (read_dataset_info does that). Unknown keys are ignored
+/// (the format is extended by adding optional keys); duplicate keys are errors. Rules:
+///   "format" = kDatasetFormat (checked first); "name", "epoch" (form above), "reference_frame"
+///   (non-empty) strings; "gyro": {"file", "arw" ≥ 0, "rrw" ≥ 0, optional "q_body_sensor",
+///   optional "bias_sigma" ≥ 0}; "star_trackers": non-empty array of {"id" (a valid CSV text
+///   field, unique), "q_body_sensor", "sigma" > 0}; "stars": {"file"}; optional "truth": {"file"}.
+///   Quaternions are arrays [x, y, z, w] with |‖q‖ − 1| ≤ kQuaternionNormTolerance. File names are
+///   plain names (no directory part), distinct, not "dataset.json". Errors carry the line of the
+///   offending value (of the enclosing object for a missing key; of the syntax error for bad JSON).
+DatasetInfo parse_dataset_info(std::string_view json_text, const std::string& file_name = "dataset.json");
+
+/// Reads DIR/dataset.json and checks that the files it references exist in DIR.
+/// Throws InputError naming DIR/dataset.json (missing file, bad JSON, bad content, missing data file).
+DatasetInfo read_dataset_info(const std::filesystem::path& dir);
+
+/// The dataset.json text for `info` (keys in the order of the format description; numbers in
+/// shortest round-trip form). Throws std::invalid_argument when `info` breaks a rule above.
+std::string format_dataset_info(const DatasetInfo& info);
+
+/// Writes DIR/dataset.json atomically. Throws std::invalid_argument for an invalid `info`.
+void write_dataset_info(const std::filesystem::path& dir, const DatasetInfo& info);
+
+// ---------------------------------------------------------------------------------------------
+// Streaming readers. Each has a constructor that opens a file (error messages name the path as
+// given) and one that reads from an istream (which must outlive the reader; `file_name` is used in
+// messages). The constructor reads and checks the header. next() returns false at the end; a file
+// with a header and no data row is an error ("FILE:2: no data rows"). line() is the line of the
+// last row returned (for a StarReader: of the last row of the exposure).
+// ---------------------------------------------------------------------------------------------
+
+/// Reads gyro.csv: header `t,wx,wy,wz`, no further columns. t strictly increasing (an equal t is
+/// reported as a duplicate time); w* in the gyro frame G [rad/s], finite.
+class GyroReader {
+ public:
+  explicit GyroReader(const std::filesystem::path& file);
+  GyroReader(std::istream& in, std::string file_name);
+  bool next(GyroSample& out);
+  std::size_t line() const { return csv_.line(); }
+
+ private:
+  void init();
+  csv::Reader csv_;
+  std::size_t rows_ = 0;
+  double last_t_ = 0.0;
+  std::size_t last_line_ = 0;
+};
+
+/// Reads stars.csv: header `t,tracker,bx,by,bz,rx,ry,rz`, then optionally `sigma` and `star_id` in
+/// any order. Consecutive rows with the same t and tracker form one StarExposure; t is
+/// non-decreasing and one tracker has at most one exposure per t (its rows must be consecutive).
+/// `tracker` must be the id of one of `trackers` (StarExposure::tracker is its index there). b and
+/// r must have |‖v‖ − 1| ≤ kUnitVectorTolerance (a zero vector is reported as such). `sigma`
+/// [rad] > 0 overrides the tracker's default; without the column every star gets the default.
+/// `star_id` may be empty (unknown identity).
+class StarReader {
+ public:
+  StarReader(const std::filesystem::path& file, std::span<const StarTracker> trackers);
+  StarReader(std::istream& in, std::string file_name, std::span<const StarTracker> trackers);
+  bool next(StarExposure& out);
+  std::size_t line() const { return exposure_line_; }
+
+ private:
+  void init(std::span<const StarTracker> trackers);
+  // Parses the current csv row into pending_*.
+  void parse_row();
+
+  csv::Reader csv_;
+  std::map<std::string, std::size_t, std::less<>> tracker_index_;
+  std::vector<double> tracker_sigma_;
+  std::optional<std::size_t> sigma_col_;
+  std::optional<std::size_t> star_id_col_;
+  std::size_t rows_ = 0;
+  bool have_pending_ = false;
+  bool at_end_ = false;
+  double pending_t_ = 0.0;
+  std::size_t pending_tracker_ = 0;
+  StarObservation pending_star_;
+  std::size_t pending_line_ = 0;
+  // Trackers that already had an exposure at the time of the previous exposure.
+  std::vector<std::size_t> trackers_at_t_;
+  std::vector<std::size_t> tracker_line_at_t_;
+  double current_t_ = 0.0;
+  bool have_t_ = false;
+  std::size_t exposure_line_ = 0;
+};
+
+/// Reads truth.csv: header `t,qx,qy,qz,qw`, optionally followed by all three of `bx,by,bz` (in
+/// any order). t strictly increasing; q = q_I_B with |‖q‖ − 1| ≤ kQuaternionNormTolerance;
+/// b = gyro bias [rad/s] (AttitudeSample::bias is set exactly when the columns exist).
+class TruthReader {
+ public:
+  explicit TruthReader(const std::filesystem::path& file);
+  TruthReader(std::istream& in, std::string file_name);
+  bool next(AttitudeSample& out);
+  std::size_t line() const { return csv_.line(); }
+  bool has_bias() const { return bias_col_[0].has_value(); }
+
+ private:
+  void init();
+  csv::Reader csv_;
+  std::optional<std::size_t> bias_col_[3];
+  std::size_t rows_ = 0;
+  double last_t_ = 0.0;
+  std::size_t last_line_ = 0;
+};
+
+// ---------------------------------------------------------------------------------------------
+// Streaming writers. write() appends one record; commit() publishes the file (see AtomicFile).
+// A writer destroyed without commit() leaves nothing behind. Invalid data → std::invalid_argument.
+// ---------------------------------------------------------------------------------------------
+
+/// Writes gyro.csv. Requires finite values, t strictly increasing, and at least one sample before
+/// commit().
+class GyroWriter {
+ public:
+  explicit GyroWriter(const std::filesystem::path& file);
+  void write(const GyroSample& sample);
+  void commit();
+
+ private:
+  AtomicFile file_;
+  std::string buf_;
+  std::size_t rows_ = 0;
+  double last_t_ = 0.0;
+};
+
+/// Which optional columns a StarWriter emits.
+struct StarColumns {
+  bool sigma = false;    ///< write each star's sigma; without it every sigma must equal its tracker's
+  bool star_id = false;  ///< write star_id; without it every star_id must be empty
+};
+
+/// Writes stars.csv. Requires: tracker index valid, t non-decreasing, at most one exposure per
+/// tracker and t, at least one star per exposure, finite values, b and r unit within
+/// kUnitVectorTolerance, sigma > 0, star_id a valid text field (may be empty), at least one
+/// exposure before commit().
+class StarWriter {
+ public:
+  StarWriter(const std::filesystem::path& file, std::span<const StarTracker> trackers, StarColumns columns);
+  void write(const StarExposure& exposure);
+  void commit();
+
+ private:
+  AtomicFile file_;
+  std::vector<StarTracker> trackers_;
+  StarColumns columns_;
+  std::string buf_;
+  std::size_t rows_ = 0;
+  double last_t_ = 0.0;
+  std::vector<std::size_t> trackers_at_t_;
+};
+
+/// Writes truth.csv, with the bias columns when `with_bias` (then every sample must have a bias;
+/// otherwise none may). Requires t strictly increasing, finite values, unit quaternions within
+/// kQuaternionNormTolerance, at least one sample before commit(). Quaternions are written as given.
+class TruthWriter {
+ public:
+  TruthWriter(const std::filesystem::path& file, bool with_bias);
+  void write(const AttitudeSample& sample);
+  void commit();
+
+ private:
+  AtomicFile file_;
+  bool with_bias_;
+  std::string buf_;
+  std::size_t rows_ = 0;
+  double last_t_ = 0.0;
+};
+
+// ---------------------------------------------------------------------------------------------
+// Whole datasets in memory (tests, small tools). Built on the streaming readers and writers.
+// ---------------------------------------------------------------------------------------------
+
+struct Dataset {
+  DatasetInfo info;
+  std::vector<GyroSample> gyro;
+  std::vector<StarExposure> exposures;
+  std::vector<AttitudeSample> truth;  ///< empty when info.truth_file is not set
+};
+
+/// What load_dataset reads besides dataset.json, the gyro and the stars.
+enum class TruthLoading { load, skip };
+
+/// Reads dataset.json and every file it references; with TruthLoading::skip the truth file is not
+/// read (an estimator does not need it, and it is usually the largest file), and `truth` stays
+/// empty.
+Dataset load_dataset(const std::filesystem::path& dir, TruthLoading truth = TruthLoading::load);
+
+/// Writes a complete dataset into `dir` (created if missing): every data file and dataset.json.
+/// All files are written to temporaries first and published only when all of them are complete,
+/// dataset.json last; invalid data leaves the directory as it was. `truth` must be given exactly
+/// when info.truth_file is set. The stars file gets a sigma column when some star's sigma differs
+/// from its tracker's default, and a star_id column when some star has an id.
+void write_dataset(const std::filesystem::path& dir, const DatasetInfo& info, std::span<const GyroSample> gyro,
+                   std::span<const StarExposure> exposures,
+                   std::optional<std::span<const AttitudeSample>> truth = std::nullopt);
+void write_dataset(const std::filesystem::path& dir, const Dataset& dataset);
+
+// ---------------------------------------------------------------------------------------------
+// Estimate output: one row per estimated epoch.
+// Header `t,qx,qy,qz,qw,bias_x,bias_y,bias_z,sigma_att_x,sigma_att_y,sigma_att_z,sigma_bias_x,
+// sigma_bias_y,sigma_bias_z`, then any further uniquely named numeric columns.
+// ---------------------------------------------------------------------------------------------
+
+/// The 14 columns every estimate file starts with.
+extern const std::vector<std::string> kEstimateColumns;
+
+/// One row of an estimate file.
+struct EstimateRow {
+  double t = 0.0;                                           ///< [s] since the dataset epoch
+  Quaternion q_I_B = Quaternion::identity();                ///< estimated attitude; file has qw ≥ 0
+  Eigen::Vector3d bias = Eigen::Vector3d::Zero();           ///< estimated gyro bias [rad/s]
+  Eigen::Vector3d sigma_att = Eigen::Vector3d::Zero();      ///< 1σ of δθ, body frame [rad]
+  Eigen::Vector3d sigma_bias = Eigen::Vector3d::Zero();     ///< 1σ of the bias [rad/s]
+  std::vector<double> extra;                                ///< values of the further columns
+};
+
+/// Writes an estimate file. `extra_columns` are the names of further columns (unique, valid text
+/// fields, none of kEstimateColumns); every row carries that many `extra` values. Requires t
+/// strictly increasing, finite values, |‖q‖ − 1| ≤ kQuaternionNormTolerance, sigmas ≥ 0. The
+/// quaternion is written with qw ≥ 0 (negated when w < 0 or w is −0.0: the same rotation). A file
+/// with no rows is valid.
+class EstimateWriter {
+ public:
+  explicit EstimateWriter(const std::filesystem::path& file, std::vector<std::string> extra_columns = {});
+  void write(const EstimateRow& row);
+  void commit();
+
+ private:
+  AtomicFile file_;
+  std::size_t extra_count_;
+  std::string buf_;
+  std::size_t rows_ = 0;
+  double last_t_ = 0.0;
+};
+
+/// Reads an estimate file with the same checks as EstimateWriter (and qw ≥ 0; −0.0 accepted).
+/// Any further column is read as a number. A header without rows is valid.
+class EstimateReader {
+ public:
+  explicit EstimateReader(const std::filesystem::path& file);
+  EstimateReader(std::istream& in, std::string file_name);
+  /// Names of the columns after the 14 standard ones, in file order.
+  const std::vector<std::string>& extra_columns() const { return extra_columns_; }
+  bool next(EstimateRow& out);
+  std::size_t line() const { return csv_.line(); }
+
+ private:
+  void init();
+  csv::Reader csv_;
+  std::vector<std::string> extra_columns_;
+  std::size_t rows_ = 0;
+  double last_t_ = 0.0;
+  std::size_t last_line_ = 0;
+};
+
+}  // namespace hamilton::io

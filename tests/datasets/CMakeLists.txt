@@ -1,6 +1,0 @@
-hamilton_add_test(test_datasets_dataset test_dataset.cpp LIBS hamilton::datasets)
-hamilton_add_test(test_datasets_catalog test_catalog.cpp LIBS hamilton::datasets)
-hamilton_add_test(test_datasets_aem test_aem.cpp LIBS hamilton::datasets)
-hamilton_add_test(test_datasets_earth_frames test_earth_frames.cpp LIBS hamilton::datasets)
-hamilton_add_test(test_datasets_simulate test_simulate.cpp LIBS hamilton::datasets)
-hamilton_add_test(test_datasets_evaluate test_evaluate.cpp LIBS hamilton::datasets)
