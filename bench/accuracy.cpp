@@ -120,7 +120,7 @@ std::vector<evaluation::EvaluationPoint> evaluate_rows(const Context& c, const f
 
 // The MEKF from a wrong attitude with a matching (180°) covariance.
 app::EstimateResult mekf_from_wrong_attitude(const io::Dataset& data, const Quaternion& q_wrong) {
-  MekfParameters p = app::mekf_parameters(data.info, true);
+  MekfParameters p = app::mekf_parameters(data.info);
   Mekf f(p);
   const double s = std::numbers::pi;  // 1σ of each axis: the whole sphere
   f.initialize(data.gyro.front().t, q_wrong, s * s * Eigen::Matrix3d::Identity());
@@ -272,7 +272,7 @@ int main(int argc, char** argv) {
           if (m != "mekf (wrong init)") {
             a.false_total += is_false.size();
             a.true_total += total_stars - is_false.size();
-            for (const app::StarResidual& sr : r.residuals) {
+            for (const app::StarVerdict& sr : r.residuals) {
               if (!sr.rejected) continue;
               if (is_false.count({sr.t, sr.tracker, sr.index})) {
                 ++a.false_rejected;

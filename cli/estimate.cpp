@@ -41,15 +41,17 @@ const CLI::Validator kFiniteNonNegative(
 struct EstimateCliOptions {
   std::vector<std::string> datasets;
   std::string manifest;
-  std::string method = "mekf";
+  // The options are bound straight into `estimate`; the names below are parsed into it by
+  // run_estimate. Their defaults are the options' own (app::EstimateOptions), written once.
+  app::EstimateOptions estimate;
+  std::string method = app::to_string(estimate.method);
   std::string out;
   std::string out_dir;
-  std::string at = "exposures";
+  std::string at = app::to_string(estimate.at);
   std::string format = "csv";
   std::string residuals;
-  std::string loss = "huber";
-  app::EstimateOptions estimate;  // the numeric options are bound to it directly (one set of defaults)
-  bool no_gating = false;
+  std::string loss = app::to_string(estimate.batch.loss);
+  bool no_gating = !estimate.mekf.gating;
   bool quiet = false;
   bool json = false;
 };
@@ -162,9 +164,9 @@ int run_estimate(const EstimateCliOptions& c) {
 
   app::EstimateOptions options = c.estimate;
   options.method = app::parse_method(c.method);
-  options.at = c.at == "gyro" ? app::OutputTimes::gyro : app::OutputTimes::exposures;
-  options.gating = !c.no_gating;
-  options.loss = c.loss == "none" ? app::Loss::none : c.loss == "cauchy" ? app::Loss::cauchy : app::Loss::huber;
+  options.at = app::parse_output_times(c.at);
+  options.mekf.gating = !c.no_gating;
+  options.batch.loss = app::parse_loss(c.loss);
   options.collect_residuals = !c.residuals.empty();
 
   Progress progress(!c.quiet && !c.json);
@@ -249,19 +251,19 @@ void add_estimate(CLI::App& app, Registry& registry) {
   sub->add_option("--loss", o->loss, "Batch: robust loss on star residuals")
       ->check(CLI::IsMember({"huber", "cauchy", "none"}))
       ->capture_default_str();
-  sub->add_option("--loss-scale", o->estimate.loss_scale, "Batch: loss scale in units of the star sigma")
+  sub->add_option("--loss-scale", o->estimate.batch.loss_scale, "Batch: loss scale in units of the star sigma")
       ->check(kFinitePositive)
       ->capture_default_str();
-  sub->add_option("--edit-sigma", o->estimate.edit_sigma, "Batch: sigma-editing threshold k (0 = off)")
+  sub->add_option("--edit-sigma", o->estimate.batch.edit_sigma, "Batch: sigma-editing threshold k (0 = off)")
       ->check(kFiniteNonNegative)
       ->capture_default_str();
-  sub->add_option("--window", o->estimate.window_seconds, "Batch: window length [s] for longer data (0 = one window)")
+  sub->add_option("--window", o->estimate.batch.window_seconds, "Batch: window length [s] for longer data (0 = one window)")
       ->check(kFiniteNonNegative)
       ->capture_default_str();
-  sub->add_option("--overlap", o->estimate.window_overlap_seconds, "Batch: overlap of consecutive windows [s]")
+  sub->add_option("--overlap", o->estimate.batch.window_overlap_seconds, "Batch: overlap of consecutive windows [s]")
       ->check(kFiniteNonNegative)
       ->capture_default_str();
-  sub->add_option("--bias-segment", o->estimate.bias_segment_seconds,
+  sub->add_option("--bias-segment", o->estimate.batch.bias_segment_seconds,
                   "Batch: one gyro-bias block per segment of this length [s] (0 = one per exposure epoch)")
       ->check(kFiniteNonNegative)
       ->capture_default_str();

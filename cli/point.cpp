@@ -2,6 +2,7 @@
 // ECI (GCRS) or ECR (ITRS), for a vehicle attitude q_ECI_B and an instant.
 #include "commands.hpp"
 
+#include <hamilton/core/frames.hpp>
 #include <hamilton/core/pointing.hpp>
 #include <hamilton/core/quaternion.hpp>
 #include <hamilton/sky/earth_frames.hpp>
@@ -61,7 +62,9 @@ Eigen::Vector3d vector3(const std::vector<double>& v, const char* option) {
   return {v[0], v[1], v[2]};
 }
 
-Quaternion unit_quaternion(const std::vector<double>& v, const char* option, const char* meaning) {
+// The quaternion as given, after checking that it is unit within kUnitTolerance (the caller
+// normalizes it once, where it is stored).
+Quaternion checked_quaternion(const std::vector<double>& v, const char* option, const char* meaning) {
   require_finite(v, option);
   const Quaternion q = Quaternion::from_xyzw(v[0], v[1], v[2], v[3]);
   if (!q.is_unit(kUnitTolerance)) {
@@ -69,7 +72,7 @@ Quaternion unit_quaternion(const std::vector<double>& v, const char* option, con
                                             "{:.9g}, more than {:g} from 1",
                                             option, meaning, q.norm(), kUnitTolerance));
   }
-  return q.normalized();
+  return q;
 }
 
 // Fixed decimals without "-0.000…".
@@ -84,11 +87,11 @@ std::string vec_json(const Eigen::Vector3d& v) {
 
 const char* status_name(GimbalStatus s) {
   switch (s) {
-    case GimbalStatus::kOk:
+    case GimbalStatus::ok:
       return "ok";
-    case GimbalStatus::kSingular:
+    case GimbalStatus::singular:
       return "singular";
-    case GimbalStatus::kUnreachable:
+    case GimbalStatus::unreachable:
       return "unreachable";
   }
   return "unknown";
@@ -101,10 +104,13 @@ int run_point(const PointOptions& o) {
     throw UsageError("--dut1 and --polar-motion-arcsec apply only with --frame ecr");
   }
 
-  const Quaternion q_ECI_B = unit_quaternion(o.attitude, "--attitude", "the attitude q_ECI_B");
-  const Quaternion q_B_ABF = o.deck_mount     ? TwoAxisGimbal::deck_q_V_ABF()
+  // The attitude and the two directions printed carry their frames as types (core/frames.hpp), so
+  // that a swapped rotate/transform or a body vector taken for an ECI one does not compile.
+  const auto q_ECI_B = Rotation<frames::ECI, frames::Body>::from_quaternion(
+      checked_quaternion(o.attitude, "--attitude", "the attitude q_ECI_B"));
+  const Quaternion q_B_ABF = o.deck_mount     ? TwoAxisGimbal::deck_q_B_ABF()
                              : o.mount.empty() ? Quaternion::identity()
-                                               : unit_quaternion(o.mount, "--mount", "the mounting q_B_ABF");
+                                               : checked_quaternion(o.mount, "--mount", "the mounting q_B_ABF").normalized();
   GimbalLimits limits;
   if (!o.az_limits_deg.empty()) {
     require_finite(o.az_limits_deg, "--az-limits-deg");
@@ -138,11 +144,11 @@ int run_point(const PointOptions& o) {
     eop.yp = o.polar_motion_arcsec[1] * kArcsec;
   }
   const Eigen::Vector3d los_ECI = ecr ? sky::ecr_to_eci(*t, los, eop) : los;
-  const GimbalSolution sol = solve_gimbal_angles(gimbal, q_ECI_B, los_ECI);
-  const Eigen::Vector3d u_ECI = los_ECI.normalized();
-  const Eigen::Vector3d u_B = transform(q_ECI_B, u_ECI);
+  const GimbalSolution sol = solve_gimbal_angles(gimbal, q_ECI_B.quaternion(), los_ECI);
+  const Vector<frames::ECI> u_ECI(los_ECI.normalized());
+  const Vector<frames::Body> u_B = transform(q_ECI_B, u_ECI);
 
-  if (sol.status == GimbalStatus::kUnreachable) {
+  if (sol.status == GimbalStatus::unreachable) {
     const double a = gimbal.angle_az_el(), b = gimbal.angle_boresight_el();
     throw std::runtime_error(fmt::format(
         "the target is out of this gimbal's reach: it is {:.6f} deg from the azimuth axis, the boresight can reach "
@@ -160,7 +166,7 @@ int run_point(const PointOptions& o) {
     std::string out = fmt::format("{{\"status\": \"{}\", \"frame\": \"{}\", ", status_name(sol.status), o.frame);
     out += t ? fmt::format("\"time\": \"{}\", ", t->to_utc_iso(3)) : std::string("\"time\": null, ");
     out += fmt::format("\"target_eci\": {}, \"target_body\": {}, \"target_from_az_axis_deg\": {}, \"solutions\": [",
-                       vec_json(u_ECI), vec_json(u_B), num(sol.target_from_az_axis / kDeg, 9));
+                       vec_json(u_ECI.v()), vec_json(u_B.v()), num(sol.target_from_az_axis / kDeg, 9));
     for (std::size_t i = 0; i < sol.angles.size(); ++i) {
       const GimbalAngles& s = sol.angles[i];
       out += fmt::format("{}{{\"az_deg\": {}, \"el_deg\": {}, \"within_limits\": {}}}", i == 0 ? "" : ", ",
@@ -172,9 +178,9 @@ int run_point(const PointOptions& o) {
   }
   fmt::print("status: {}\n", status_name(sol.status));
   if (t) fmt::print("time: {}\n", t->to_utc_iso(3));
-  fmt::print("line of sight, ECI:  [{}, {}, {}]\n", num(u_ECI.x(), 9), num(u_ECI.y(), 9), num(u_ECI.z(), 9));
-  fmt::print("line of sight, body: [{}, {}, {}]\n", num(u_B.x(), 9), num(u_B.y(), 9), num(u_B.z(), 9));
-  if (sol.status == GimbalStatus::kSingular) {
+  fmt::print("line of sight, ECI:  [{}, {}, {}]\n", num(u_ECI.v().x(), 9), num(u_ECI.v().y(), 9), num(u_ECI.v().z(), 9));
+  fmt::print("line of sight, body: [{}, {}, {}]\n", num(u_B.v().x(), 9), num(u_B.v().y(), 9), num(u_B.v().z(), 9));
+  if (sol.status == GimbalStatus::singular) {
     fmt::print("note: the target lies along the azimuth axis, so any azimuth points at it (0 is reported)\n");
   }
   for (std::size_t i = 0; i < sol.angles.size(); ++i) {

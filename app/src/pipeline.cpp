@@ -1,5 +1,7 @@
 #include <hamilton/app/pipeline.hpp>
 
+#include "pipeline_internal.hpp"
+
 #include <hamilton/io/aem.hpp>
 #include <hamilton/io/atomic_file.hpp>
 #include <hamilton/core/input_error.hpp>
@@ -9,42 +11,74 @@
 #include <fmt/format.h>
 
 #include <chrono>
+#include <initializer_list>
+#include <string>
+#include <utility>
 #include <stdexcept>
 #include <system_error>
 
 namespace hamilton::app {
 
-Method parse_method(std::string_view name) {
-  if (name == "mekf") return Method::mekf;
-  if (name == "smoother") return Method::smoother;
-  if (name == "batch") return Method::batch;
-  throw std::invalid_argument(fmt::format("unknown method '{}' (expected mekf, smoother or batch)", name));
+namespace {
+
+// The names of an option's values, in the order the usage messages list them.
+template <class E>
+using NameTable = std::initializer_list<std::pair<E, const char*>>;
+
+constexpr NameTable<Method> kMethodNames = {
+    {Method::mekf, "mekf"}, {Method::smoother, "smoother"}, {Method::batch, "batch"}};
+constexpr NameTable<batch::Loss> kLossNames = {
+    {batch::Loss::none, "none"}, {batch::Loss::huber, "huber"}, {batch::Loss::cauchy, "cauchy"}};
+constexpr NameTable<OutputTimes> kOutputTimesNames = {{OutputTimes::exposures, "exposures"}, {OutputTimes::gyro, "gyro"}};
+
+template <class E>
+E parse_name(std::string_view name, NameTable<E> names, const char* what) {
+  std::string expected;
+  std::size_t i = 0;
+  for (const auto& [value, text] : names) {
+    if (name == text) return value;
+    expected += (i == 0 ? "" : i + 1 == names.size() ? " or " : ", ") + std::string(text);
+    ++i;
+  }
+  throw std::invalid_argument(fmt::format("unknown {} '{}' (expected {})", what, name, expected));
 }
 
-const char* to_string(Method method) {
-  switch (method) {
-    case Method::mekf: return "mekf";
-    case Method::smoother: return "smoother";
-    case Method::batch: return "batch";
+template <class E>
+const char* name_of(E value, NameTable<E> names) {
+  for (const auto& [v, text] : names) {
+    if (v == value) return text;
   }
   return "?";
 }
 
-MekfParameters mekf_parameters(const io::DatasetInfo& info, bool gating) {
-  MekfParameters p;
-  p.gyro = info.gyro;
-  p.trackers = info.trackers;
-  p.gating = gating;
-  return p;
+}  // namespace
+
+Method parse_method(std::string_view name) { return parse_name(name, kMethodNames, "method"); }
+const char* to_string(Method method) { return name_of(method, kMethodNames); }
+batch::Loss parse_loss(std::string_view name) { return parse_name(name, kLossNames, "loss"); }
+const char* to_string(batch::Loss loss) { return name_of(loss, kLossNames); }
+OutputTimes parse_output_times(std::string_view name) { return parse_name(name, kOutputTimesNames, "output times"); }
+const char* to_string(OutputTimes at) { return name_of(at, kOutputTimesNames); }
+
+batch::BatchOptions program_batch_options() {
+  batch::BatchOptions o;
+  o.loss = batch::Loss::huber;
+  o.edit_sigma = 4.0;
+  o.window_seconds = 21600.0;
+  return o;
 }
 
-namespace {
+MekfParameters mekf_parameters(const io::DatasetInfo& info, MekfParameters base) {
+  base.gyro = info.gyro;
+  base.trackers = info.trackers;
+  return base;
+}
 
-io::EstimateRow make_row(double t, const Quaternion& q, const Eigen::Vector3d& bias, const Matrix6d& P) {
+io::EstimateRow make_row(double t, const Quaternion& q_I_B, const Eigen::Vector3d& bias_B, const Matrix6d& P) {
   io::EstimateRow r;
   r.t = t;
-  r.q_I_B = q;
-  r.bias = bias;
+  r.q_I_B = q_I_B;
+  r.bias = bias_B;
   // A covariance that lost its last digits of positivity must not turn into a NaN σ.
   for (int i = 0; i < 3; ++i) {
     r.sigma_att[i] = std::sqrt(std::max(P(i, i), 0.0));
@@ -53,6 +87,9 @@ io::EstimateRow make_row(double t, const Quaternion& q, const Eigen::Vector3d& b
   r.extra = {P(0, 1), P(0, 2), P(1, 2)};
   return r;
 }
+
+namespace {
+
 
 // Appends a row, letting a later estimate at the same time replace the earlier one (the MEKF emits
 // the propagated state at a gyro time before the update at that time).
@@ -96,7 +133,7 @@ void collect_records(const MekfEpoch& e, const io::DatasetInfo& info, EstimateRe
     const bool rejected = is_rejection(m.verdict);
     ++(rejected ? result.stars_rejected : result.stars_used);
     if (!keep) continue;
-    StarResidual s;
+    StarVerdict s;
     s.t = m.t;
     s.tracker = m.tracker;
     s.index = m.index;
@@ -113,7 +150,7 @@ void collect_records(const MekfEpoch& e, const io::DatasetInfo& info, EstimateRe
 
 EstimateResult run_filter_or_smoother(const io::Dataset& data, const EstimateOptions& options, const ProgressFn& progress) {
   EstimateResult result;
-  MekfParameters params = mekf_parameters(data.info, options.gating);
+  MekfParameters params = mekf_parameters(data.info, options.mekf);
   const bool smoother = options.method == Method::smoother;
   params.output_gyro_samples = !smoother && options.at == OutputTimes::gyro;
   RtsSmoother rts(params.gyro);
@@ -168,9 +205,6 @@ EstimateResult run_filter_or_smoother(const io::Dataset& data, const EstimateOpt
 
 }  // namespace
 
-// pipeline_batch.cpp
-EstimateResult run_batch(const io::Dataset& data, const EstimateOptions& options, const ProgressFn& progress);
-
 EstimateResult run_estimator(const io::Dataset& data, const EstimateOptions& options, const ProgressFn& progress) {
   if (data.gyro.size() < 2) throw std::invalid_argument("the gyro record has fewer than two samples");
   if (data.exposures.empty()) throw std::invalid_argument("the dataset has no star exposures");
@@ -207,13 +241,13 @@ void write_estimate(const std::filesystem::path& path, const io::DatasetInfo& in
 }
 
 void write_residuals(const std::filesystem::path& path, const io::DatasetInfo& info,
-                     const std::vector<StarResidual>& residuals) {
+                     const std::vector<StarVerdict>& residuals) {
   try {
     io::AtomicFile file(path);
     std::ostream& out = file.stream();
     out << "t,tracker,index,star_id,res_x,res_y,sigma,nis,rejected,verdict\n";
     std::string line;
-    for (const StarResidual& s : residuals) {
+    for (const StarVerdict& s : residuals) {
       line.clear();
       const std::string& tracker = s.tracker < info.trackers.size() ? info.trackers[s.tracker].id : "?";
       fmt::format_to(std::back_inserter(line), "{},{},{},{},{},{},{},{},{},{}\n", s.t, tracker, s.index, s.star_id,

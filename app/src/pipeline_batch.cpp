@@ -2,6 +2,8 @@
 // sees the batch solver (and through its sources, Ceres).
 #include <hamilton/app/pipeline.hpp>
 
+#include "pipeline_internal.hpp"
+
 #include <hamilton/estimation/batch/solver.hpp>
 #include <hamilton/estimation/models.hpp>
 
@@ -15,28 +17,6 @@
 namespace hamilton::app {
 
 namespace {
-
-io::EstimateRow to_row(const batch::BatchEpoch& e) {
-  io::EstimateRow r;
-  r.t = e.t;
-  r.q_I_B = e.q_I_B;
-  r.bias = e.bias_B;
-  for (int i = 0; i < 3; ++i) {
-    r.sigma_att[i] = std::sqrt(std::max(e.P(i, i), 0.0));
-    r.sigma_bias[i] = std::sqrt(std::max(e.P(3 + i, 3 + i), 0.0));
-  }
-  r.extra = {e.P(0, 1), e.P(0, 2), e.P(1, 2)};
-  return r;
-}
-
-batch::Loss to_batch(Loss loss) {
-  switch (loss) {
-    case Loss::none: return batch::Loss::none;
-    case Loss::huber: return batch::Loss::huber;
-    case Loss::cauchy: return batch::Loss::cauchy;
-  }
-  return batch::Loss::none;
-}
 
 const char* stage_name(batch::BatchProgress::Stage s) {
   switch (s) {
@@ -65,7 +45,7 @@ void collect_residuals(const io::Dataset& data, const batch::BatchResult& r, Est
     for (std::size_t i = 0; i < e->stars.size(); ++i) {
       StarObservation obs = e->stars[i];
       if (!(obs.sigma > 0.0)) obs.sigma = tracker.sigma;
-      StarResidual s;
+      StarVerdict s;
       s.t = e->t;
       s.tracker = e->tracker;
       s.index = i;
@@ -77,7 +57,7 @@ void collect_residuals(const io::Dataset& data, const batch::BatchResult& r, Est
         result.residuals.push_back(std::move(s));
         continue;
       }
-      const hamilton::StarResidual m = star_residual(r.epochs[k].q_I_B, tracker.q_B_S, obs);
+      const StarResidual m = star_residual(r.epochs[k].q_I_B, tracker.q_B_S, obs);
       s.residual = m.y;
       s.sigma = m.sigma;
       s.nis = m.y.squaredNorm() / (m.sigma * m.sigma);
@@ -91,15 +71,10 @@ void collect_residuals(const io::Dataset& data, const batch::BatchResult& r, Est
 }  // namespace
 
 EstimateResult run_batch(const io::Dataset& data, const EstimateOptions& options, const ProgressFn& progress) {
-  batch::BatchOptions o;
-  o.loss = to_batch(options.loss);
-  o.loss_scale = options.loss_scale;
-  o.edit_sigma = options.edit_sigma;
+  batch::BatchOptions o = options.batch;
   // One window when the data fit in one (windows only pay off, and only differ, for longer data).
   const double span = data.exposures.empty() ? 0.0 : data.exposures.back().t - data.exposures.front().t;
-  o.window_seconds = span > options.window_seconds ? options.window_seconds : 0.0;
-  o.window_overlap_seconds = options.window_overlap_seconds;
-  o.bias_segment_seconds = options.bias_segment_seconds;
+  if (!(span > o.window_seconds)) o.window_seconds = 0.0;
   if (progress) {
     o.progress = [&progress](const batch::BatchProgress& p) {
       // The solve has no known length: report the iteration in the stage name.
@@ -117,11 +92,11 @@ EstimateResult run_batch(const io::Dataset& data, const EstimateOptions& options
   EstimateResult result;
   if (options.at == OutputTimes::exposures) {
     result.rows.reserve(r.epochs.size());
-    for (const batch::BatchEpoch& e : r.epochs) result.rows.push_back(to_row(e));
+    for (const batch::BatchEpoch& e : r.epochs) result.rows.push_back(make_row(e.t, e.q_I_B, e.bias_B, e.P));
   } else {
     const std::vector<batch::BatchEpoch> at_gyro = batch::batch_at_gyro(data.info.gyro, data.gyro, r);
     result.rows.reserve(at_gyro.size());
-    for (const batch::BatchEpoch& e : at_gyro) result.rows.push_back(to_row(e));
+    for (const batch::BatchEpoch& e : at_gyro) result.rows.push_back(make_row(e.t, e.q_I_B, e.bias_B, e.P));
   }
   // Counted on the data, not summed over windows (their overlaps would count stars twice).
   std::set<std::tuple<double, std::size_t, std::size_t>> edited;

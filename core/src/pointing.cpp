@@ -151,17 +151,17 @@ Quaternion commanded_attitude(const Quaternion& q_I_A, const Eigen::Vector3d& v_
 
 // ---------------------------------------------------------------------------------------------
 
-TwoAxisGimbal::TwoAxisGimbal(const Quaternion& q_V_ABF, const Eigen::Vector3d& az_axis_ABF,
+TwoAxisGimbal::TwoAxisGimbal(const Quaternion& q_B_ABF, const Eigen::Vector3d& az_axis_ABF,
                              const Eigen::Vector3d& el_axis_AZ, const Eigen::Vector3d& boresight_ANT,
                              const GimbalLimits& limits)
-    : q_V_ABF_(Quaternion::identity()),
+    : q_B_ABF_(Quaternion::identity()),
       a_(unit_or_throw(az_axis_ABF, "gimbal azimuth axis")),
       e_(unit_or_throw(el_axis_AZ, "gimbal elevation axis")),
       b_(unit_or_throw(boresight_ANT, "gimbal boresight")),
       limits_(limits) {
-  const auto q = q_V_ABF.try_normalized();
-  if (!q) throw PointingError("gimbal mounting q_V_ABF cannot be normalized");
-  q_V_ABF_ = *q;
+  const auto q = q_B_ABF.try_normalized();
+  if (!q) throw PointingError("gimbal mounting q_B_ABF cannot be normalized");
+  q_B_ABF_ = *q;
   check_limits(limits_);
   if (scaled_norm(accurate_cross(a_, e_)) < kMinSeparation) {
     throw PointingError("gimbal: azimuth and elevation axes are (nearly) parallel");
@@ -176,11 +176,11 @@ TwoAxisGimbal::TwoAxisGimbal(const Quaternion& q_V_ABF, const Eigen::Vector3d& a
   gamma0_ = signed_angle_about(e_, a_, b_);
 }
 
-TwoAxisGimbal TwoAxisGimbal::azimuth_elevation(const Quaternion& q_V_ABF, const GimbalLimits& limits) {
-  return TwoAxisGimbal(q_V_ABF, Eigen::Vector3d::UnitX(), Eigen::Vector3d::UnitY(), Eigen::Vector3d::UnitZ(), limits);
+TwoAxisGimbal TwoAxisGimbal::azimuth_elevation(const Quaternion& q_B_ABF, const GimbalLimits& limits) {
+  return TwoAxisGimbal(q_B_ABF, Eigen::Vector3d::UnitX(), Eigen::Vector3d::UnitY(), Eigen::Vector3d::UnitZ(), limits);
 }
 
-Quaternion TwoAxisGimbal::deck_q_V_ABF() {
+Quaternion TwoAxisGimbal::deck_q_B_ABF() {
   const double s45 = std::sin(kPi / 4.0);
   const double c45 = std::cos(kPi / 4.0);
   const Quaternion q_P90 = Quaternion::from_xyzw(0.0, s45, 0.0, c45);
@@ -191,16 +191,16 @@ Quaternion TwoAxisGimbal::deck_q_V_ABF() {
 Quaternion TwoAxisGimbal::q_ABF_AZ(double az) const { return from_axis_angle(a_, az); }
 Quaternion TwoAxisGimbal::q_AZ_ANT(double el) const { return from_axis_angle(e_, el); }
 Quaternion TwoAxisGimbal::q_ABF_ANT(double az, double el) const { return compose(q_ABF_AZ(az), q_AZ_ANT(el)); }
-Quaternion TwoAxisGimbal::q_V_ANT(double az, double el) const {
-  return compose(q_V_ABF_, q_ABF_AZ(az), q_AZ_ANT(el));
+Quaternion TwoAxisGimbal::q_B_ANT(double az, double el) const {
+  return compose(q_B_ABF_, q_ABF_AZ(az), q_AZ_ANT(el));
 }
 
-Quaternion antenna_attitude(const Quaternion& q_I_V, const TwoAxisGimbal& gimbal, double az, double el) {
-  return compose(q_I_V.normalized(), gimbal.q_V_ABF(), gimbal.q_ABF_AZ(az), gimbal.q_AZ_ANT(el));
+Quaternion antenna_attitude(const Quaternion& q_I_B, const TwoAxisGimbal& gimbal, double az, double el) {
+  return compose(q_I_B.normalized(), gimbal.q_B_ABF(), gimbal.q_ABF_AZ(az), gimbal.q_AZ_ANT(el));
 }
 
-Eigen::Vector3d boresight_I(const Quaternion& q_I_V, const TwoAxisGimbal& gimbal, double az, double el) {
-  return rotate(antenna_attitude(q_I_V, gimbal, az, el), gimbal.boresight_ANT());
+Eigen::Vector3d boresight_I(const Quaternion& q_I_B, const TwoAxisGimbal& gimbal, double az, double el) {
+  return rotate(antenna_attitude(q_I_B, gimbal, az, el), gimbal.boresight_ANT());
 }
 
 // Derivation (a, e, b, t unit; t = target in ABF):
@@ -222,14 +222,14 @@ Eigen::Vector3d boresight_I(const Quaternion& q_I_V, const TwoAxisGimbal& gimbal
 //     tan²(γ*/2) = sin((τ−α+β)/2) sin((τ+α−β)/2) / [sin((α+β−τ)/2) sin((α+β+τ)/2)].
 // For the deck gimbal (α = β = π/2, γ0 = −π/2) this gives el = π/2 ∓ τ, i.e. el = asin(a · t) and
 // π − el, the deck's Step 3 and its mirror solution (az + π, π − el).
-GimbalSolution solve_gimbal_angles_V(const TwoAxisGimbal& gimbal, const Eigen::Vector3d& target_V,
+GimbalSolution solve_gimbal_angles_B(const TwoAxisGimbal& gimbal, const Eigen::Vector3d& target_B,
                                      const GimbalSolveOptions& options) {
   if (!(options.singular_tolerance >= 0.0) || !(options.reach_tolerance >= 0.0) ||
       !std::isfinite(options.singular_tolerance) || !std::isfinite(options.reach_tolerance) ||
       !std::isfinite(options.az_if_singular)) {
     throw PointingError("gimbal solve options: tolerances must be finite and >= 0, az_if_singular finite");
   }
-  const Eigen::Vector3d t = direction(transform(gimbal.q_V_ABF(), unit_or_throw(target_V, "gimbal target")));
+  const Eigen::Vector3d t = direction(transform(gimbal.q_B_ABF(), unit_or_throw(target_B, "gimbal target")));
   const Eigen::Vector3d& a = gimbal.az_axis_ABF();
   const Eigen::Vector3d& b = gimbal.boresight_ANT();
   const double alpha = gimbal.angle_az_el();
@@ -241,7 +241,7 @@ GimbalSolution solve_gimbal_angles_V(const TwoAxisGimbal& gimbal, const Eigen::V
   const double lo = std::abs(alpha - beta);
   const double hi = std::min(alpha + beta, 2.0 * kPi - alpha - beta);
   if (tau < lo - options.reach_tolerance || tau > hi + options.reach_tolerance) {
-    out.status = GimbalStatus::kUnreachable;
+    out.status = GimbalStatus::unreachable;
     return out;
   }
   const double tc = std::clamp(tau, lo, hi);
@@ -251,7 +251,7 @@ GimbalSolution solve_gimbal_angles_V(const TwoAxisGimbal& gimbal, const Eigen::V
   const double gamma_star = 2.0 * std::atan2(std::sqrt(sin2), std::sqrt(cos2));
 
   const bool singular = std::min(tau, kPi - tau) <= options.singular_tolerance;
-  out.status = singular ? GimbalStatus::kSingular : GimbalStatus::kOk;
+  out.status = singular ? GimbalStatus::singular : GimbalStatus::ok;
 
   // Root order: "minus" (−γ*) first, then "plus"; then the smaller |el| is moved to the front.
   out.angles[0].el = wrap_to_pi(-gamma_star - gimbal.offset_angle());
@@ -271,10 +271,10 @@ GimbalSolution solve_gimbal_angles_V(const TwoAxisGimbal& gimbal, const Eigen::V
   return out;
 }
 
-GimbalSolution solve_gimbal_angles(const TwoAxisGimbal& gimbal, const Quaternion& q_I_V, const Eigen::Vector3d& target_I,
+GimbalSolution solve_gimbal_angles(const TwoAxisGimbal& gimbal, const Quaternion& q_I_B, const Eigen::Vector3d& target_I,
                                    const GimbalSolveOptions& options) {
   const Eigen::Vector3d t_I = unit_or_throw(target_I, "gimbal target");
-  return solve_gimbal_angles_V(gimbal, transform(q_I_V.normalized(), t_I), options);
+  return solve_gimbal_angles_B(gimbal, transform(q_I_B.normalized(), t_I), options);
 }
 
 }  // namespace hamilton

@@ -431,7 +431,7 @@ TEST(ResidualReader, ReadsWhatWriteResidualsWrites) {
   io::DatasetInfo info;
   info.trackers = {{.id = "st1", .q_B_S = Quaternion::identity(), .sigma = 1e-5},
                    {.id = "st2", .q_B_S = Quaternion::identity(), .sigma = 1e-5}};
-  std::vector<app::StarResidual> in;
+  std::vector<app::StarVerdict> in;
   in.push_back({.t = 0.5, .tracker = 1, .index = 3, .star_id = "", .residual = {1e-6, -2e-6}, .sigma = 1e-5, .nis = 0.1,
                 .rejected = false, .verdict = "accepted"});
   in.push_back({.t = 0.5, .tracker = 0, .index = 0, .star_id = "HIP 1", .residual = {3e-4, 0.0}, .sigma = 1e-5,
@@ -516,7 +516,7 @@ Synthetic write_synthetic(const fs::path& dir, std::size_t n, bool with_bias) {
   est.commit();
   io::DatasetInfo info;
   info.trackers = {{.id = "st1", .q_B_S = Quaternion::identity(), .sigma = 1e-5}};
-  std::vector<app::StarResidual> res;
+  std::vector<app::StarVerdict> res;
   for (std::size_t k = 0; k < n; ++k) {
     // Far enough apart (≥ 2 px) that thinning keeps every marker.
     const double r = 1e-5 * (static_cast<double>(k % 7) - 3.0);

@@ -9,6 +9,32 @@ function(step)
   message(STATUS "${out}")
 endfunction()
 step(${CMAKE_COMMAND} --install "${HAMILTON_BUILD_DIR}" --prefix "${prefix}")
+
+# Only public headers are installed: none names a private one ("batch/…", hamilton/internal/, a
+# detail namespace) or includes Ceres, and each compiles on its own with nothing but the installed
+# headers and Eigen on the include path (so a Ceres include anywhere would fail here).
+file(GLOB_RECURSE installed_headers RELATIVE "${prefix}/include" "${prefix}/include/*")
+list(LENGTH installed_headers n_headers)
+if(n_headers EQUAL 0)
+  message(FATAL_ERROR "no headers were installed under ${prefix}/include")
+endif()
+foreach(h IN LISTS installed_headers)
+  if(NOT h MATCHES "^hamilton/(core|estimation|sky|io|sim|evaluation)/[a-z_/]+\\.hpp$")
+    message(FATAL_ERROR "installed header outside the public folders: ${h}")
+  endif()
+  file(READ "${prefix}/include/${h}" text)
+  if(text MATCHES "#include [<\"](ceres/|batch/|hamilton/internal/|hamilton/app/)" OR text MATCHES "namespace [a-z:]*detail *{")
+    message(FATAL_ERROR "installed header ${h} includes or declares something private: ${CMAKE_MATCH_0}")
+  endif()
+  file(WRITE "${WORK_DIR}/headers/${h}.cpp" "#include <${h}>\n#include <${h}>\n")
+  set(eigen_flags "")
+  foreach(dir IN LISTS EIGEN_INCLUDE_DIRS)
+    list(APPEND eigen_flags -isystem ${dir})
+  endforeach()
+  step(${CXX_COMPILER} -std=c++20 -fsyntax-only -Wall -Wextra -Wpedantic -Werror -I${prefix}/include ${eigen_flags}
+       "${WORK_DIR}/headers/${h}.cpp")
+endforeach()
+message(STATUS "${n_headers} installed headers: each compiles alone without Ceres and names nothing private")
 set(flags "")
 if(SANITIZE)
   # The same Eigen allocation choice as the sanitized hamilton build (see the top-level CMakeLists.txt).

@@ -6,7 +6,6 @@ hamilton_add_test(test_core_kinematics test_kinematics.cpp)
 hamilton_add_test(test_core_frames test_frames.cpp)
 hamilton_add_test(test_core_pointing test_pointing.cpp)
 hamilton_add_test(test_core_jet test_jet.cpp LIBS Ceres::ceres)
-# Compile-fail tests for the typed frames (frames.hpp) are added below by the frames work.
 # frames.hpp must reject mismatched frame chains at compile time. compile_fail/frames_mismatch.cpp
 # compiles cleanly as is (core.frames.compile_ok proves the file itself is valid) and must fail
 # with HAMILTON_EXPECT_COMPILE_ERROR=N, which adds one mismatched expression (case list in the file).

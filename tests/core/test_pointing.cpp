@@ -294,32 +294,32 @@ TEST(DeckGimbal, MountingQuaternionByHand) {
   //   v = s(0, 0, 1) + 0·(0, s, 0) + (0, s, 0) × (0, 0, 1) = (0, 0, s) + (s, 0, 0) = (s, 0, s).
   const double s = std::sqrt(0.5);
   const Quaternion expected = Quaternion::from_xyzw(s, 0.0, s, 0.0);
-  EXPECT_TRUE(SameRotation(TwoAxisGimbal::deck_q_V_ABF(), expected, 1e-15));
+  EXPECT_TRUE(SameRotation(TwoAxisGimbal::deck_q_B_ABF(), expected, 1e-15));
   EXPECT_TRUE(SameRotation(deck_q_P90() * deck_q_Y180(), expected, 1e-15));
-  // A half turn about (1, 0, 1)/√2 maps X_ABF → Z_V, Y_ABF → −Y_V, Z_ABF → X_V (v' = 2(n·v)n − v).
-  const Quaternion q_V_ABF = TwoAxisGimbal::deck_q_V_ABF();
-  EXPECT_LT((rotate(q_V_ABF, Eigen::Vector3d::UnitX()) - Eigen::Vector3d(0, 0, 1)).norm(), 1e-15);
-  EXPECT_LT((rotate(q_V_ABF, Eigen::Vector3d::UnitY()) - Eigen::Vector3d(0, -1, 0)).norm(), 1e-15);
-  EXPECT_LT((rotate(q_V_ABF, Eigen::Vector3d::UnitZ()) - Eigen::Vector3d(1, 0, 0)).norm(), 1e-15);
+  // A half turn about (1, 0, 1)/√2 maps X_ABF → Z_B, Y_ABF → −Y_B, Z_ABF → X_B (v' = 2(n·v)n − v).
+  const Quaternion q_B_ABF = TwoAxisGimbal::deck_q_B_ABF();
+  EXPECT_LT((rotate(q_B_ABF, Eigen::Vector3d::UnitX()) - Eigen::Vector3d(0, 0, 1)).norm(), 1e-15);
+  EXPECT_LT((rotate(q_B_ABF, Eigen::Vector3d::UnitY()) - Eigen::Vector3d(0, -1, 0)).norm(), 1e-15);
+  EXPECT_LT((rotate(q_B_ABF, Eigen::Vector3d::UnitZ()) - Eigen::Vector3d(1, 0, 0)).norm(), 1e-15);
 }
 
 TEST(DeckGimbal, ForwardChainHandValues) {
-  const TwoAxisGimbal g = TwoAxisGimbal::azimuth_elevation(TwoAxisGimbal::deck_q_V_ABF());
+  const TwoAxisGimbal g = TwoAxisGimbal::azimuth_elevation(TwoAxisGimbal::deck_q_B_ABF());
   const Quaternion id = Quaternion::identity();
-  // az = el = 0: boresight Z_ABF = X_V = X_ECI with identity vehicle attitude.
+  // az = el = 0: boresight Z_ABF = X_B = X_ECI with identity vehicle attitude.
   EXPECT_LT((boresight_I(id, g, 0, 0) - Eigen::Vector3d(1, 0, 0)).norm(), 1e-15);
-  EXPECT_LT((boresight_I(id, g, 0, 0) - rotate(TwoAxisGimbal::deck_q_V_ABF(), Eigen::Vector3d::UnitZ())).norm(), 1e-15);
-  // az = +90°: Z turns about X_ABF to −Y_ABF = +Y_V.
+  EXPECT_LT((boresight_I(id, g, 0, 0) - rotate(TwoAxisGimbal::deck_q_B_ABF(), Eigen::Vector3d::UnitZ())).norm(), 1e-15);
+  // az = +90°: Z turns about X_ABF to −Y_ABF = +Y_B.
   EXPECT_LT((boresight_I(id, g, kPi / 2, 0) - Eigen::Vector3d(0, 1, 0)).norm(), 1e-15);
-  // el = +90°: Z turns about Y to +X_ABF = +Z_V.
+  // el = +90°: Z turns about Y to +X_ABF = +Z_B.
   EXPECT_LT((boresight_I(id, g, 0, kPi / 2) - Eigen::Vector3d(0, 0, 1)).norm(), 1e-15);
-  // Vehicle yawed +90° about Z_V: X_V → Y_ECI.
-  const Quaternion q_I_V = from_axis_angle(Eigen::Vector3d(0, 0, 1), kPi / 2);
-  EXPECT_LT((boresight_I(q_I_V, g, 0, 0) - Eigen::Vector3d(0, 1, 0)).norm(), 1e-15);
+  // Vehicle yawed +90° about Z_B: X_B → Y_ECI.
+  const Quaternion q_I_B = from_axis_angle(Eigen::Vector3d(0, 0, 1), kPi / 2);
+  EXPECT_LT((boresight_I(q_I_B, g, 0, 0) - Eigen::Vector3d(0, 1, 0)).norm(), 1e-15);
 }
 
 TEST(DeckGimbal, ForwardChainIsDeckProduct) {
-  const TwoAxisGimbal g = TwoAxisGimbal::azimuth_elevation(TwoAxisGimbal::deck_q_V_ABF());
+  const TwoAxisGimbal g = TwoAxisGimbal::azimuth_elevation(TwoAxisGimbal::deck_q_B_ABF());
   Rng rng(201);
   for (int i = 0; i < kRandomTrials; ++i) {
     const Quaternion q_v = rng.rotation();
@@ -330,7 +330,7 @@ TEST(DeckGimbal, ForwardChainIsDeckProduct) {
     EXPECT_TRUE(SameRotation(antenna_attitude(q_v, g, az, el), q_ant, 1e-14));
     EXPECT_TRUE(SameRotation(g.q_ABF_AZ(az), deck_q_az(az), 1e-15));
     EXPECT_TRUE(SameRotation(g.q_AZ_ANT(el), deck_q_el(el), 1e-15));
-    EXPECT_TRUE(SameRotation(g.q_V_ANT(az, el), deck_q_P90() * deck_q_Y180() * deck_q_az(az) * deck_q_el(el), 1e-14));
+    EXPECT_TRUE(SameRotation(g.q_B_ANT(az, el), deck_q_P90() * deck_q_Y180() * deck_q_az(az) * deck_q_el(el), 1e-14));
   }
 }
 
@@ -358,28 +358,28 @@ DeckAzEl deck_method(const Quaternion& q_v, const Eigen::Vector3d& v_eci) {
   return {az, el};
 }
 
-double pointing_error(const Quaternion& q_I_V, const TwoAxisGimbal& g, const GimbalAngles& s, const Eigen::Vector3d& t_I) {
-  const Eigen::Vector3d b = boresight_I(q_I_V, g, s.az, s.el);
+double pointing_error(const Quaternion& q_I_B, const TwoAxisGimbal& g, const GimbalAngles& s, const Eigen::Vector3d& t_I) {
+  const Eigen::Vector3d b = boresight_I(q_I_B, g, s.az, s.el);
   const Eigen::Vector3d t = t_I.normalized();
   return std::atan2(b.cross(t).norm(), b.dot(t));
 }
 
 TEST(DeckGimbal, SolverMatchesDeckMethodAndBothSolutionsPoint) {
-  const TwoAxisGimbal g = TwoAxisGimbal::azimuth_elevation(TwoAxisGimbal::deck_q_V_ABF());
+  const TwoAxisGimbal g = TwoAxisGimbal::azimuth_elevation(TwoAxisGimbal::deck_q_B_ABF());
   Rng rng(202);
   for (int i = 0; i < kRandomTrials; ++i) {
-    const Quaternion q_I_V = rng.rotation();
+    const Quaternion q_I_B = rng.rotation();
     const Eigen::Vector3d t_I = rng.unit_vector();
-    const GimbalSolution sol = solve_gimbal_angles(g, q_I_V, 3.0 * t_I);
-    ASSERT_EQ(sol.status, GimbalStatus::kOk) << "trial " << i;
-    const DeckAzEl deck = deck_method(q_I_V, t_I);
+    const GimbalSolution sol = solve_gimbal_angles(g, q_I_B, 3.0 * t_I);
+    ASSERT_EQ(sol.status, GimbalStatus::ok) << "trial " << i;
+    const DeckAzEl deck = deck_method(q_I_B, t_I);
     EXPECT_LT(circle_distance(sol.angles[0].az, deck.az), 1e-9) << "trial " << i;
     EXPECT_LT(circle_distance(sol.angles[0].el, deck.el), 1e-9) << "trial " << i;
     // The mirror solution of an orthogonal az–el gimbal: (az + π, π − el).
     EXPECT_LT(circle_distance(sol.angles[1].az, deck.az + kPi), 1e-9) << "trial " << i;
     EXPECT_LT(circle_distance(sol.angles[1].el, kPi - deck.el), 1e-9) << "trial " << i;
     for (const GimbalAngles& s : sol.angles) {
-      EXPECT_LT(pointing_error(q_I_V, g, s, t_I), 1e-12) << "trial " << i;
+      EXPECT_LT(pointing_error(q_I_B, g, s, t_I), 1e-12) << "trial " << i;
       EXPECT_GT(s.az, -kPi);
       EXPECT_LE(s.az, kPi);
       EXPECT_GT(s.el, -kPi);
@@ -389,41 +389,41 @@ TEST(DeckGimbal, SolverMatchesDeckMethodAndBothSolutionsPoint) {
     // Distinct: they differ by π in azimuth.
     EXPECT_GT(circle_distance(sol.angles[0].az, sol.angles[1].az), 3.0);
     // The I-frame and V-frame entry points agree.
-    const GimbalSolution sol_v = solve_gimbal_angles_V(g, transform(q_I_V, t_I));
+    const GimbalSolution sol_v = solve_gimbal_angles_B(g, transform(q_I_B, t_I));
     EXPECT_LT(circle_distance(sol_v.angles[0].az, sol.angles[0].az), 1e-12);
     EXPECT_LT(circle_distance(sol_v.angles[0].el, sol.angles[0].el), 1e-12);
   }
 }
 
 TEST(DeckGimbal, SingularWhenTargetIsAlongTheAzimuthAxis) {
-  const TwoAxisGimbal g = TwoAxisGimbal::azimuth_elevation(TwoAxisGimbal::deck_q_V_ABF());
+  const TwoAxisGimbal g = TwoAxisGimbal::azimuth_elevation(TwoAxisGimbal::deck_q_B_ABF());
   Rng rng(203);
   for (int i = 0; i < kRandomTrials; ++i) {
-    const Quaternion q_I_V = rng.rotation();
-    const Quaternion q_I_ABF = q_I_V * g.q_V_ABF();
+    const Quaternion q_I_B = rng.rotation();
+    const Quaternion q_I_ABF = q_I_B * g.q_B_ABF();
     const double hint = rng.uniform(-4.0, 4.0);
     GimbalSolveOptions opt;
     opt.az_if_singular = hint;
     for (double sign : {1.0, -1.0}) {
       const Eigen::Vector3d t_I = rotate(q_I_ABF, Eigen::Vector3d(sign, 0, 0));
-      const GimbalSolution sol = solve_gimbal_angles(g, q_I_V, t_I, opt);
-      ASSERT_EQ(sol.status, GimbalStatus::kSingular);
+      const GimbalSolution sol = solve_gimbal_angles(g, q_I_B, t_I, opt);
+      ASSERT_EQ(sol.status, GimbalStatus::singular);
       for (const GimbalAngles& s : sol.angles) {
         EXPECT_EQ(s.az, wrap_to_pi(hint));
         EXPECT_NEAR(s.el, sign * kPi / 2, 1e-12);  // a double root: both solutions coincide
-        EXPECT_LT(pointing_error(q_I_V, g, s, t_I), 1e-12);
+        EXPECT_LT(pointing_error(q_I_B, g, s, t_I), 1e-12);
       }
       // Just inside the singular band and just outside it.
       const Eigen::Vector3d off = Eigen::Vector3d(0, 0.6, 0.8);
       const Eigen::Vector3d t_in = rotate(q_I_ABF, Eigen::Vector3d(sign, 0, 0) + 1e-13 * off);
-      const GimbalSolution s_in = solve_gimbal_angles(g, q_I_V, t_in, opt);
-      EXPECT_EQ(s_in.status, GimbalStatus::kSingular);
-      for (const GimbalAngles& s : s_in.angles) EXPECT_LT(pointing_error(q_I_V, g, s, t_in), 1e-12);
+      const GimbalSolution s_in = solve_gimbal_angles(g, q_I_B, t_in, opt);
+      EXPECT_EQ(s_in.status, GimbalStatus::singular);
+      for (const GimbalAngles& s : s_in.angles) EXPECT_LT(pointing_error(q_I_B, g, s, t_in), 1e-12);
       for (double d : {1e-6, 1e-9, 1e-11}) {
         const Eigen::Vector3d t_near = rotate(q_I_ABF, Eigen::Vector3d(sign, 0, 0) + d * off);
-        const GimbalSolution s_near = solve_gimbal_angles(g, q_I_V, t_near, opt);
-        EXPECT_EQ(s_near.status, GimbalStatus::kOk) << d;
-        for (const GimbalAngles& s : s_near.angles) EXPECT_LT(pointing_error(q_I_V, g, s, t_near), 1e-12) << d;
+        const GimbalSolution s_near = solve_gimbal_angles(g, q_I_B, t_near, opt);
+        EXPECT_EQ(s_near.status, GimbalStatus::ok) << d;
+        for (const GimbalAngles& s : s_near.angles) EXPECT_LT(pointing_error(q_I_B, g, s, t_near), 1e-12) << d;
       }
     }
   }
@@ -434,12 +434,12 @@ TEST(DeckGimbal, LimitsFlagSolutions) {
   lim.el_min = -kPi / 2;
   lim.el_max = kPi / 2;
   lim.az_min = 0.0;
-  const TwoAxisGimbal g = TwoAxisGimbal::azimuth_elevation(TwoAxisGimbal::deck_q_V_ABF(), lim);
+  const TwoAxisGimbal g = TwoAxisGimbal::azimuth_elevation(TwoAxisGimbal::deck_q_B_ABF(), lim);
   Rng rng(204);
   int first_ok = 0;
   for (int i = 0; i < kRandomTrials; ++i) {
-    const Quaternion q_I_V = rng.rotation();
-    const GimbalSolution sol = solve_gimbal_angles(g, q_I_V, rng.unit_vector());
+    const Quaternion q_I_B = rng.rotation();
+    const GimbalSolution sol = solve_gimbal_angles(g, q_I_B, rng.unit_vector());
     ASSERT_TRUE(sol.reachable());
     for (const GimbalAngles& s : sol.angles) {
       const bool inside = s.az >= 0.0 && s.el >= -kPi / 2 && s.el <= kPi / 2;
@@ -495,14 +495,14 @@ TEST(GeneralGimbal, ReachableTargetsAreHitByBothSolutionsAndOthersAreReported) {
     const TwoAxisGimbal g = random_gimbal(rng);
     const ElevationEquation eq = elevation_equation(g.az_axis_ABF(), g.el_axis_AZ(), g.boresight_ANT());
     for (int j = 0; j < 4; ++j) {
-      const Quaternion q_I_V = rng.rotation();
+      const Quaternion q_I_B = rng.rotation();
       const Eigen::Vector3d t_I = rng.unit_vector();
-      const Eigen::Vector3d t_ABF = transform(q_I_V * g.q_V_ABF(), t_I);
+      const Eigen::Vector3d t_ABF = transform(q_I_B * g.q_B_ABF(), t_I);
       const double c = g.az_axis_ABF().dot(t_ABF) - eq.K;
       const double margin = eq.amplitude() - std::abs(c);  // > 0 inside the band
-      const GimbalSolution sol = solve_gimbal_angles(g, q_I_V, t_I);
+      const GimbalSolution sol = solve_gimbal_angles(g, q_I_B, t_I);
       if (margin < -1e-9) {
-        EXPECT_EQ(sol.status, GimbalStatus::kUnreachable) << "trial " << i;
+        EXPECT_EQ(sol.status, GimbalStatus::unreachable) << "trial " << i;
         for (const GimbalAngles& s : sol.angles) {
           EXPECT_EQ(s.az, 0.0);
           EXPECT_EQ(s.el, 0.0);
@@ -512,10 +512,10 @@ TEST(GeneralGimbal, ReachableTargetsAreHitByBothSolutionsAndOthersAreReported) {
         continue;
       }
       if (margin < 1e-9) continue;  // too close to the edge to classify independently
-      ASSERT_EQ(sol.status, GimbalStatus::kOk) << "trial " << i;
+      ASSERT_EQ(sol.status, GimbalStatus::ok) << "trial " << i;
       ++reachable;
       for (const GimbalAngles& s : sol.angles) {
-        EXPECT_LT(pointing_error(q_I_V, g, s, t_I), 1e-12) << "trial " << i;
+        EXPECT_LT(pointing_error(q_I_B, g, s, t_I), 1e-12) << "trial " << i;
         EXPECT_NEAR(eq.at(s.el), eq.K + c, 1e-12) << "trial " << i;
       }
       EXPECT_LE(std::abs(sol.angles[0].el), std::abs(sol.angles[1].el));
@@ -536,12 +536,12 @@ TEST(GeneralGimbal, TargetsOnTheEdgeOfTheBandGiveADoubleRoot) {
     // The extremes of K + A cos el + B sin el are at el = atan2(B, A) (max) and that + π (min).
     const double el_edge = std::atan2(eq.B, eq.A) + (i % 2 == 0 ? 0.0 : kPi);
     const double az = rng.uniform(-kPi, kPi);
-    const Quaternion q_I_V = rng.rotation();
-    const Eigen::Vector3d t_I = boresight_I(q_I_V, g, az, el_edge);
-    const GimbalSolution sol = solve_gimbal_angles(g, q_I_V, t_I);
-    ASSERT_EQ(sol.status, GimbalStatus::kOk) << "trial " << i;
+    const Quaternion q_I_B = rng.rotation();
+    const Eigen::Vector3d t_I = boresight_I(q_I_B, g, az, el_edge);
+    const GimbalSolution sol = solve_gimbal_angles(g, q_I_B, t_I);
+    ASSERT_EQ(sol.status, GimbalStatus::ok) << "trial " << i;
     for (const GimbalAngles& s : sol.angles) {
-      EXPECT_LT(pointing_error(q_I_V, g, s, t_I), 1e-12) << "trial " << i;
+      EXPECT_LT(pointing_error(q_I_B, g, s, t_I), 1e-12) << "trial " << i;
       // A double root is only determined to about √ε.
       EXPECT_LT(circle_distance(s.el, el_edge), 1e-6) << "trial " << i;
       EXPECT_LT(circle_distance(s.az, az), 1e-6) << "trial " << i;
@@ -553,11 +553,11 @@ TEST(GeneralGimbal, RoundTripFromRandomAngles) {
   Rng rng(303);
   for (int i = 0; i < kRandomTrials; ++i) {
     const TwoAxisGimbal g = random_gimbal(rng);
-    const Quaternion q_I_V = rng.rotation();
+    const Quaternion q_I_B = rng.rotation();
     const double az = rng.uniform(-kPi, kPi);
     const double el = rng.uniform(-kPi, kPi);
-    const Eigen::Vector3d t_I = boresight_I(q_I_V, g, az, el);
-    const GimbalSolution sol = solve_gimbal_angles(g, q_I_V, t_I);
+    const Eigen::Vector3d t_I = boresight_I(q_I_B, g, az, el);
+    const GimbalSolution sol = solve_gimbal_angles(g, q_I_B, t_I);
     ASSERT_TRUE(sol.reachable()) << "trial " << i;
     // The commanded pair is one of the two solutions (unless the target is within 1e-6 of an edge
     // or of the azimuth axis, where angles are ill-determined).
@@ -583,12 +583,12 @@ TEST(GeneralGimbal, RejectsDegenerateGeometryAndBadInput) {
   EXPECT_THROW(TwoAxisGimbal(id, x, y, Eigen::Vector3d(0, 0, std::nan(""))), PointingError);
   EXPECT_THROW(TwoAxisGimbal(Quaternion::from_xyzw(0, 0, 0, 0), x, y, z), PointingError);
   const TwoAxisGimbal g(Quaternion::from_xyzw(0, 0, 0, 2), x, y, z);  // mounting is normalized
-  EXPECT_TRUE(SameRotation(g.q_V_ABF(), id, 0.0));
-  EXPECT_THROW(solve_gimbal_angles_V(g, Eigen::Vector3d::Zero()), PointingError);
+  EXPECT_TRUE(SameRotation(g.q_B_ABF(), id, 0.0));
+  EXPECT_THROW(solve_gimbal_angles_B(g, Eigen::Vector3d::Zero()), PointingError);
   EXPECT_THROW(solve_gimbal_angles(g, id, Eigen::Vector3d(std::nan(""), 0, 1)), PointingError);
   GimbalSolveOptions opt;
   opt.reach_tolerance = -1.0;
-  EXPECT_THROW(solve_gimbal_angles_V(g, z, opt), PointingError);
+  EXPECT_THROW(solve_gimbal_angles_B(g, z, opt), PointingError);
   EXPECT_THROW(antenna_attitude(id, g, std::numeric_limits<double>::infinity(), 0.0), QuaternionError);
   EXPECT_THROW(wrap_to_pi(std::nan("")), PointingError);
   EXPECT_EQ(wrap_to_pi(-kPi), kPi);
@@ -606,13 +606,13 @@ TEST(GeneralGimbal, OffsetBoresightBandByHand) {
   EXPECT_NEAR(g.angle_boresight_el(), kPi / 3, 1e-15);
   const auto target_at = [](double tau) { return Eigen::Vector3d(std::sin(tau), 0.0, std::cos(tau)); };
   const double deg = kPi / 180;
-  EXPECT_EQ(solve_gimbal_angles_V(g, target_at(29.9 * deg)).status, GimbalStatus::kUnreachable);
-  EXPECT_EQ(solve_gimbal_angles_V(g, target_at(150.1 * deg)).status, GimbalStatus::kUnreachable);
-  EXPECT_EQ(solve_gimbal_angles_V(g, Eigen::Vector3d(0, 0, 1)).status, GimbalStatus::kUnreachable);
+  EXPECT_EQ(solve_gimbal_angles_B(g, target_at(29.9 * deg)).status, GimbalStatus::unreachable);
+  EXPECT_EQ(solve_gimbal_angles_B(g, target_at(150.1 * deg)).status, GimbalStatus::unreachable);
+  EXPECT_EQ(solve_gimbal_angles_B(g, Eigen::Vector3d(0, 0, 1)).status, GimbalStatus::unreachable);
   for (double tau_deg : {30.0, 30.1, 60.0, 90.0, 120.0, 149.9, 150.0}) {
     const Eigen::Vector3d t = target_at(tau_deg * deg);
-    const GimbalSolution sol = solve_gimbal_angles_V(g, t);
-    ASSERT_EQ(sol.status, GimbalStatus::kOk) << tau_deg;
+    const GimbalSolution sol = solve_gimbal_angles_B(g, t);
+    ASSERT_EQ(sol.status, GimbalStatus::ok) << tau_deg;
     EXPECT_NEAR(sol.target_from_az_axis, tau_deg * deg, 1e-15);
     for (const GimbalAngles& s : sol.angles) {
       const Eigen::Vector3d bore = rotate(g.q_ABF_ANT(s.az, s.el), b);
@@ -620,7 +620,7 @@ TEST(GeneralGimbal, OffsetBoresightBandByHand) {
     }
   }
   // τ = 90°: R_x(el) b = (0.5, −(√3/2) sin el, (√3/2) cos el), so Z · R_x(el) b = 0 gives el = ±90°.
-  const GimbalSolution s90 = solve_gimbal_angles_V(g, target_at(kPi / 2));
+  const GimbalSolution s90 = solve_gimbal_angles_B(g, target_at(kPi / 2));
   EXPECT_NEAR(std::abs(s90.angles[0].el), kPi / 2, 1e-15);
   EXPECT_NEAR(std::abs(s90.angles[1].el), kPi / 2, 1e-15);
   EXPECT_NEAR(s90.angles[0].el, -s90.angles[1].el, 1e-15);

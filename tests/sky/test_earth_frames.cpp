@@ -560,7 +560,7 @@ TEST(EarthPointing, BodyAlignedWithEcrGivesHandAngles) {
   // Vehicle axes = ECR axes at t, so an ECR direction is also the vehicle-frame direction.
   const GimbalSolution sol =
       solve_gimbal_angles_ecr(gimbal, q_ECI_ECR_at(t), 5.0 * deck_boresight_B(az, el), t);
-  ASSERT_EQ(sol.status, GimbalStatus::kOk);
+  ASSERT_EQ(sol.status, GimbalStatus::ok);
   EXPECT_NEAR(sol.angles[0].az, az, 1e-12);
   EXPECT_NEAR(sol.angles[0].el, el, 1e-12);
   // The other branch: (az + π, π − el), wrapped.

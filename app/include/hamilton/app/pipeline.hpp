@@ -12,6 +12,7 @@
 #pragma once
 
 #include <hamilton/io/dataset.hpp>
+#include <hamilton/estimation/batch/solver.hpp>
 #include <hamilton/estimation/mekf.hpp>
 
 #include <cstddef>
@@ -28,38 +29,48 @@ enum class OutputTimes {
   exposures,  ///< one row per measurement epoch (distinct exposure time), after its update
   gyro,       ///< one row per gyro sample time (after any update at that time)
 };
-enum class Loss { none, huber, cauchy };
 
 /// "mekf" | "smoother" | "batch" and back; parse_method throws std::invalid_argument otherwise.
 Method parse_method(std::string_view name);
 const char* to_string(Method method);
 
+/// The batch solver's options as the program uses them: the library's defaults
+/// (batch::BatchOptions) except for three settings, each for a reason of the program's users:
+///   * loss = huber (library: none): recorded telemetry has outliers (false stars, misidentified
+///     stars) that no dataset declares, and a robust loss keeps one of them from pulling an epoch;
+///     a library caller who knows the data is clean may prefer plain least squares;
+///   * edit_sigma = 4 (library: 0, off): the same reason; an edited star is logged, never silently
+///     dropped, and σ-editing at 4×RMS leaves a consistent model's stars alone (docs/batch.md);
+///   * window_seconds = 21600 (library: 0, one window): a full day of data at 6 h windows stays at
+///     ~350 MB and solves faster than one 24 h window (docs/batch.md, docs/benchmarks.md); a
+///     record that fits in one window is still solved in one (run_estimator).
+batch::BatchOptions program_batch_options();
+
 struct EstimateOptions {
   Method method = Method::mekf;
   OutputTimes at = OutputTimes::exposures;
-  /// MEKF/smoother χ² gating (MekfParameters::gating); the batch solver uses loss/edit_sigma.
-  bool gating = true;
-  /// Batch: robust loss on the star residuals, its scale in units of the star's σ.
-  Loss loss = Loss::huber;
-  double loss_scale = 3.0;
-  /// Batch: σ-editing threshold k (reject |r|/σ beyond k·RMS and re-solve); 0 disables.
-  double edit_sigma = 4.0;
-  /// Batch: window length and overlap [s] (batch::BatchOptions). Data longer than one window are
-  /// solved in overlapping windows with blended joins (docs/batch.md); 0 = always one window.
-  /// The default 6 h keeps a full day at ~350 MB and is faster than one 24 h window.
-  double window_seconds = 21600.0;
-  double window_overlap_seconds = 600.0;
-  /// Batch: length of the gyro-bias segments [s] (batch::BatchOptions::bias_segment_seconds);
-  /// 0 = a bias block per exposure epoch.
-  double bias_segment_seconds = 0.0;
+  /// MEKF and smoother: the filter's parameters. The gyro model and the trackers are taken from
+  /// the dataset by run_estimator (whatever these hold); everything else (gating, gates,
+  /// re-initialization) is used as given. Library defaults.
+  MekfParameters mekf;
+  /// Batch: the solver's options (program_batch_options(): the library's, with the program's
+  /// three differences). The window applies only to data longer than one window.
+  batch::BatchOptions batch = program_batch_options();
   /// Collect every star measurement's residual and verdict (for --residuals and the plots).
   bool collect_residuals = false;
 };
 
+/// "none" | "huber" | "cauchy" and back; parse_loss throws std::invalid_argument otherwise.
+batch::Loss parse_loss(std::string_view name);
+const char* to_string(batch::Loss loss);
+/// "exposures" | "gyro" and back; parse_output_times throws std::invalid_argument otherwise.
+OutputTimes parse_output_times(std::string_view name);
+const char* to_string(OutputTimes at);
+
 /// One star measurement: the residual the estimator saw and what it did with it. MEKF and
 /// smoother: the innovation at the filter's prediction (the smoother does not revisit gating);
 /// batch: the residual at the solution.
-struct StarResidual {
+struct StarVerdict {
   double t = 0.0;                                    ///< [s]
   std::size_t tracker = 0;                           ///< index into DatasetInfo::trackers
   std::size_t index = 0;                             ///< star index within its exposure
@@ -73,7 +84,7 @@ struct StarResidual {
 
 struct EstimateResult {
   std::vector<io::EstimateRow> rows;         ///< extra = kAttitudeCovarianceColumns, time order
-  std::vector<StarResidual> residuals;   ///< when collect_residuals
+  std::vector<StarVerdict> residuals;   ///< when collect_residuals
   std::size_t stars_used = 0;            ///< star measurements accepted (or used to initialize)
   std::size_t stars_rejected = 0;        ///< rejected by gating, editing, or as unusable
   std::size_t reinitializations = 0;     ///< MEKF/smoother: attitude re-initializations
@@ -90,8 +101,8 @@ using ProgressFn = std::function<void(std::string_view stage, double fraction)>;
 /// filter.
 EstimateResult run_estimator(const io::Dataset& data, const EstimateOptions& options, const ProgressFn& progress = {});
 
-/// MEKF parameters from a dataset description (gyro model and trackers; defaults otherwise).
-MekfParameters mekf_parameters(const io::DatasetInfo& info, bool gating);
+/// `base` with the gyro model and the trackers of a dataset description.
+MekfParameters mekf_parameters(const io::DatasetInfo& info, MekfParameters base = {});
 
 enum class OutputFormat { csv, aem };
 
@@ -105,6 +116,6 @@ void write_estimate(const std::filesystem::path& path, const io::DatasetInfo& in
 /// Writes the residual log atomically as CSV:
 /// `t,tracker,index,star_id,res_x,res_y,sigma,nis,rejected,verdict` (tracker as its id; radians).
 void write_residuals(const std::filesystem::path& path, const io::DatasetInfo& info,
-                     const std::vector<StarResidual>& residuals);
+                     const std::vector<StarVerdict>& residuals);
 
 }  // namespace hamilton::app

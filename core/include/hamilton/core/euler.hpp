@@ -1,7 +1,7 @@
 // hamilton — Euler angles: all 12 axis sequences, both directions, and Euler-angle rates ↔ body
 // rates (the deck's Tables E-1 and E-2, derived afresh here).
 //
-// Conventions (binding; see CONVENTIONS.md and quaternion.hpp):
+// Conventions (binding; see docs/conventions.md and quaternion.hpp):
 //   * A sequence is named by its axes in the order applied (1 = x, 2 = y, 3 = z). For the sequence
 //     i-j-k and angles (a1, a2, a3):
 //         q_I_B = axis_rotation(i, a1) ⊗ axis_rotation(j, a2) ⊗ axis_rotation(k, a3),

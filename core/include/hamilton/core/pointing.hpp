@@ -7,8 +7,8 @@
 //
 // Frames used below:
 //   I    the reference frame (ECI, J2000, …).
-//   V    the vehicle (spacecraft body) frame; the vehicle attitude is q_I_V (the deck's Q_v).
-//   ABF  the gimbal base frame, fixed to the vehicle; its mounting is q_V_ABF (the deck's Q_VABF).
+//   B    the body (vehicle) frame; its attitude is q_I_B (the deck's Q_v; the deck names it V).
+//   ABF  the gimbal base frame, fixed to the body; its mounting is q_B_ABF (the deck's Q_VABF).
 //   AZ   the frame after the first (azimuth) rotation: q_ABF_AZ = rotation by az about the
 //        first axis.
 //   ANT  the frame after the second (elevation) rotation, i.e. the antenna/payload frame:
@@ -30,7 +30,7 @@ namespace hamilton {
 
 /// Thrown for pointing inputs that have no meaning: a zero or non-finite direction, a degenerate
 /// gimbal geometry, inconsistent limits. An unreachable target is NOT an error of this kind; the
-/// gimbal solver reports it through GimbalStatus::kUnreachable.
+/// gimbal solver reports it through GimbalStatus::unreachable.
 class PointingError : public std::invalid_argument {
  public:
   using std::invalid_argument::invalid_argument;
@@ -111,12 +111,12 @@ struct GimbalLimits {
 /// any boresight.
 ///
 /// Geometry (all unit after construction):
-///   * q_V_ABF:        mounting of the gimbal base frame in the vehicle (deck: Q_VABF = Q_P90 Q_Y180);
+///   * q_B_ABF:        mounting of the gimbal base frame in the vehicle (deck: Q_VABF = Q_P90 Q_Y180);
 ///   * az_axis_ABF  a: first rotation axis, in ABF (deck: X_ABF); the same components in AZ;
 ///   * el_axis_AZ   e: second rotation axis, in AZ (deck: Y);  the same components in ANT;
 ///   * boresight_ANT b: the pointing direction, fixed in ANT (deck: Z).
 /// Forward chain: q_ABF_AZ(az) = [sin(az/2) a, cos(az/2)], q_AZ_ANT(el) = [sin(el/2) e, cos(el/2)],
-/// q_I_ANT = q_I_V ⊗ q_V_ABF ⊗ q_ABF_AZ(az) ⊗ q_AZ_ANT(el) (deck: Q_ANT = Q_v Q_VABF Q_az Q_El).
+/// q_I_ANT = q_I_B ⊗ q_B_ABF ⊗ q_ABF_AZ(az) ⊗ q_AZ_ANT(el) (deck: Q_ANT = Q_v Q_VABF Q_az Q_El).
 ///
 /// The axes need not be orthogonal and the boresight may be offset from the plane ⊥ e. The
 /// constructor rejects (PointingError) zero or non-finite vectors, a mounting quaternion that cannot
@@ -124,18 +124,18 @@ struct GimbalLimits {
 /// degree of freedom) or b within 1e-6 rad of ±e (the elevation would not move the boresight).
 class TwoAxisGimbal {
  public:
-  TwoAxisGimbal(const Quaternion& q_V_ABF, const Eigen::Vector3d& az_axis_ABF, const Eigen::Vector3d& el_axis_AZ,
+  TwoAxisGimbal(const Quaternion& q_B_ABF, const Eigen::Vector3d& az_axis_ABF, const Eigen::Vector3d& el_axis_AZ,
                 const Eigen::Vector3d& boresight_ANT, const GimbalLimits& limits = {});
 
   /// The deck's azimuth–elevation gimbal on a given mounting: az about X_ABF, el about Y_AZ,
   /// boresight Z_ANT (at az = el = 0 the boresight is Z_ABF).
-  static TwoAxisGimbal azimuth_elevation(const Quaternion& q_V_ABF, const GimbalLimits& limits = {});
+  static TwoAxisGimbal azimuth_elevation(const Quaternion& q_B_ABF, const GimbalLimits& limits = {});
 
   /// The deck's example mounting: Q_VABF = Q_P90 ⊗ Q_Y180, with Q_P90 = [0, sin45°, 0, cos45°]
-  /// (pitch +90° about Y_V) and Q_Y180 = [0, 0, 1, 0] (yaw 180° about the pitched Z).
-  static Quaternion deck_q_V_ABF();
+  /// (pitch +90° about Y_B) and Q_Y180 = [0, 0, 1, 0] (yaw 180° about the pitched Z).
+  static Quaternion deck_q_B_ABF();
 
-  const Quaternion& q_V_ABF() const { return q_V_ABF_; }
+  const Quaternion& q_B_ABF() const { return q_B_ABF_; }
   const Eigen::Vector3d& az_axis_ABF() const { return a_; }
   const Eigen::Vector3d& el_axis_AZ() const { return e_; }
   const Eigen::Vector3d& boresight_ANT() const { return b_; }
@@ -147,8 +147,8 @@ class TwoAxisGimbal {
   Quaternion q_AZ_ANT(double el) const;
   /// q_ABF_AZ(az) ⊗ q_AZ_ANT(el), normalized.
   Quaternion q_ABF_ANT(double az, double el) const;
-  /// q_V_ABF ⊗ q_ABF_AZ(az) ⊗ q_AZ_ANT(el), normalized.
-  Quaternion q_V_ANT(double az, double el) const;
+  /// q_B_ABF ⊗ q_ABF_AZ(az) ⊗ q_AZ_ANT(el), normalized.
+  Quaternion q_B_ANT(double az, double el) const;
 
   // Geometry constants used by the solver (see pointing.cpp): angle a–e, angle b–e in [0, π], and
   // the signed angle γ0 about e from the part of a ⊥ e to the part of b ⊥ e, in [−π, π].
@@ -157,7 +157,7 @@ class TwoAxisGimbal {
   double offset_angle() const { return gamma0_; }
 
  private:
-  Quaternion q_V_ABF_;
+  Quaternion q_B_ABF_;
   Eigen::Vector3d a_;
   Eigen::Vector3d e_;
   Eigen::Vector3d b_;
@@ -167,18 +167,18 @@ class TwoAxisGimbal {
   double gamma0_ = 0.0;
 };
 
-/// The antenna (payload) attitude q_I_ANT = q_I_V ⊗ q_V_ABF ⊗ q_ABF_AZ(az) ⊗ q_AZ_ANT(el),
-/// normalized (deck: Q_ANT = Q_v Q_VABF Q_az Q_El). q_I_V must be normalizable.
-Quaternion antenna_attitude(const Quaternion& q_I_V, const TwoAxisGimbal& gimbal, double az, double el);
+/// The antenna (payload) attitude q_I_ANT = q_I_B ⊗ q_B_ABF ⊗ q_ABF_AZ(az) ⊗ q_AZ_ANT(el),
+/// normalized (deck: Q_ANT = Q_v Q_VABF Q_az Q_El). q_I_B must be normalizable.
+Quaternion antenna_attitude(const Quaternion& q_I_B, const TwoAxisGimbal& gimbal, double az, double el);
 
-/// The boresight in I-components: rotate(antenna_attitude(q_I_V, gimbal, az, el), boresight_ANT).
-Eigen::Vector3d boresight_I(const Quaternion& q_I_V, const TwoAxisGimbal& gimbal, double az, double el);
+/// The boresight in I-components: rotate(antenna_attitude(q_I_B, gimbal, az, el), boresight_ANT).
+Eigen::Vector3d boresight_I(const Quaternion& q_I_B, const TwoAxisGimbal& gimbal, double az, double el);
 
 /// Outcome of the inverse problem.
 enum class GimbalStatus {
-  kOk,           ///< two solutions (equal when the target lies on the edge of the reachable set).
-  kSingular,     ///< target along ±azimuth axis: az is undetermined; az = the supplied hint.
-  kUnreachable,  ///< no (az, el) puts the boresight on the target; the angles are all zero.
+  ok,            ///< two solutions (equal when the target lies on the edge of the reachable set).
+  singular,      ///< target along ±azimuth axis: az is undetermined; az = the supplied hint.
+  unreachable,   ///< no (az, el) puts the boresight on the target; the angles are all zero.
 };
 
 /// One gimbal solution [rad], both wrapped to (−π, π].
@@ -188,18 +188,18 @@ struct GimbalAngles {
   bool within_limits = false;  ///< gimbal.limits().contains(az, el).
 };
 
-/// Both solutions of the inverse problem. When status is kUnreachable the angles are zero and not
+/// Both solutions of the inverse problem. When status is unreachable the angles are zero and not
 /// within limits; otherwise angles[0] is the solution with the smaller |el| (the "elevation minus"
 /// root on ties, see pointing.cpp), angles[1] the other one. For the deck's orthogonal gimbal
 /// the pair is (az, el) with |el| ≤ π/2 and (az + π, π − el), wrapped.
 struct GimbalSolution {
-  GimbalStatus status = GimbalStatus::kUnreachable;
+  GimbalStatus status = GimbalStatus::unreachable;
   std::array<GimbalAngles, 2> angles{};
   /// Angle [rad] between the azimuth axis and the target, τ ∈ [0, π]; the target is reachable when
   /// |α − β| ≤ τ ≤ min(α + β, 2π − α − β), α = angle_az_el(), β = angle_boresight_el().
   double target_from_az_axis = 0.0;
 
-  bool reachable() const { return status != GimbalStatus::kUnreachable; }
+  bool reachable() const { return status != GimbalStatus::unreachable; }
 };
 
 /// Tolerances and the singular-case choice of the inverse solver.
@@ -207,7 +207,7 @@ struct GimbalSolveOptions {
   /// az returned when the target is within `singular_tolerance` of ±azimuth axis (e.g. the
   /// previous command, so the gimbal does not move needlessly). Wrapped to (−π, π].
   double az_if_singular = 0.0;
-  /// [rad] Targets this close to ±a are reported kSingular. The pointing error of the returned
+  /// [rad] Targets this close to ±a are reported singular. The pointing error of the returned
   /// solutions is then at most 2·singular_tolerance.
   double singular_tolerance = 1e-12;
   /// [rad] Targets outside the reachable band by at most this much are moved onto its edge
@@ -215,17 +215,17 @@ struct GimbalSolveOptions {
   double reach_tolerance = 1e-12;
 };
 
-/// Gimbal angles that put the boresight on target_V (vehicle components, any finite non-zero length).
+/// Gimbal angles that put the boresight on target_B (body components, any finite non-zero length).
 /// Both solutions of a·R(e, el) b = a·t with az the signed angle about a taking the resulting
 /// boresight onto the target. Throws PointingError for a zero or non-finite target or negative
-/// tolerances; an unreachable target gives status kUnreachable (no exception, no NaN).
-GimbalSolution solve_gimbal_angles_V(const TwoAxisGimbal& gimbal, const Eigen::Vector3d& target_V,
+/// tolerances; an unreachable target gives status unreachable (no exception, no NaN).
+GimbalSolution solve_gimbal_angles_B(const TwoAxisGimbal& gimbal, const Eigen::Vector3d& target_B,
                                      const GimbalSolveOptions& options = {});
 
-/// As solve_gimbal_angles_V for a target in I-components, with vehicle attitude q_I_V (normalized
+/// As solve_gimbal_angles_B for a target in I-components, with body attitude q_I_B (normalized
 /// first): the deck's Step 1 (V_TABF = Q_E2ABF* V_ECI Q_E2ABF with Q_E2ABF = Q_v Q_VABF) followed by
 /// the general solution.
-GimbalSolution solve_gimbal_angles(const TwoAxisGimbal& gimbal, const Quaternion& q_I_V, const Eigen::Vector3d& target_I,
+GimbalSolution solve_gimbal_angles(const TwoAxisGimbal& gimbal, const Quaternion& q_I_B, const Eigen::Vector3d& target_I,
                                    const GimbalSolveOptions& options = {});
 
 /// x wrapped to (−π, π]. x must be finite.
