@@ -1,0 +1,398 @@
+// dataset.json (DatasetInfo: parse, check, format, read, write) and whole datasets
+// (load_dataset, write_dataset).
+#include <hamilton/io/dataset.hpp>
+#include <hamilton/internal/text.hpp>
+
+#include <hamilton/internal/json_lines.hpp>
+#include <hamilton/sky/earth_frames.hpp>
+#include <hamilton/core/input_error.hpp>
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#include <array>
+#include <cmath>
+#include <fstream>
+#include <stdexcept>
+#include <utility>
+
+namespace hamilton::io {
+
+namespace {
+
+using json = nlohmann::json;
+
+using internal::escape_pointer_token;
+
+// A value of the document with its JSON pointer (for its line) and its name as users read it
+// ("star_trackers[0].sigma").
+struct Node {
+  const json* value;
+  std::string path;
+  std::string name;
+};
+
+class Checker {
+ public:
+  Checker(std::string file, const std::map<std::string, std::size_t>& lines) : file_(std::move(file)), lines_(lines) {}
+
+  std::size_t line_of(const Node& n) const {
+    const auto it = lines_.find(n.path);
+    return it == lines_.end() ? 0 : it->second;
+  }
+  [[noreturn]] void fail(const Node& n, const std::string& message) const {
+    throw InputError(file_, line_of(n), n.name.empty() ? message : n.name + ": " + message);
+  }
+
+  std::optional<Node> find(const Node& object, const std::string& key) const {
+    const auto it = object.value->find(key);
+    if (it == object.value->end()) return std::nullopt;
+    return Node{&*it, object.path + "/" + escape_pointer_token(key), object.name.empty() ? key : object.name + "." + key};
+  }
+  Node get(const Node& object, const std::string& key, const std::string& hint = "") const {
+    if (auto n = find(object, key)) return *n;
+    fail(object, fmt::format("missing key '{}'{}", key, hint.empty() ? "" : " (" + hint + ")"));
+  }
+  Node element(const Node& array, std::size_t i) const {
+    return Node{&(*array.value)[i], array.path + "/" + std::to_string(i), fmt::format("{}[{}]", array.name, i)};
+  }
+
+  void expect(const Node& n, json::value_t type, const char* what) const {
+    const bool ok = type == json::value_t::number_float ? n.value->is_number() : n.value->type() == type;
+    if (!ok) fail(n, fmt::format("expected {}, found {}", what, type_name(*n.value)));
+  }
+  const json& object(const Node& n) const {
+    expect(n, json::value_t::object, "an object");
+    return *n.value;
+  }
+  std::string string(const Node& n) const {
+    expect(n, json::value_t::string, "a string");
+    return n.value->get<std::string>();
+  }
+  double number(const Node& n) const {
+    expect(n, json::value_t::number_float, "a number");
+    return n.value->get<double>();
+  }
+  double number_at_least_zero(const Node& n) const {
+    const double v = number(n);
+    if (!(v >= 0.0)) fail(n, fmt::format("must be >= 0, found {}", v));
+    return v;
+  }
+  double number_positive(const Node& n) const {
+    const double v = number(n);
+    if (!(v > 0.0)) fail(n, fmt::format("must be > 0, found {}", v));
+    return v;
+  }
+  Quaternion quaternion(const Node& n) const {
+    expect(n, json::value_t::array, "an array [x, y, z, w]");
+    if (n.value->size() != 4) fail(n, fmt::format("expected 4 numbers [x, y, z, w], found {} values", n.value->size()));
+    std::array<double, 4> c{};
+    for (std::size_t i = 0; i < 4; ++i) c[i] = number(element(n, i));
+    const Quaternion q = Quaternion::from_xyzw(c[0], c[1], c[2], c[3]);
+    const double norm = q.xyzw().stableNorm();
+    if (!(std::abs(norm - 1.0) <= kQuaternionNormTolerance)) {
+      fail(n, fmt::format("quaternion [x, y, z, w] must have unit norm: norm {} differs from 1 by more than {}", norm,
+                          kQuaternionNormTolerance));
+    }
+    return q;
+  }
+  std::string file_name(const Node& n) const {
+    const std::string f = string(n);
+    if (f.empty()) fail(n, "empty file name");
+    if (f == "." || f == ".." || f.find('/') != std::string::npos || f.find('\\') != std::string::npos ||
+        f.find('\0') != std::string::npos) {
+      fail(n, fmt::format("{} is not a plain file name (files must be in the dataset directory)", internal::quote(f)));
+    }
+    if (f == "dataset.json") fail(n, "a data file cannot be named dataset.json");
+    return f;
+  }
+
+  static std::string type_name(const json& v) {
+    switch (v.type()) {
+      case json::value_t::number_integer:
+      case json::value_t::number_unsigned:
+      case json::value_t::number_float:
+        return "a number";
+      case json::value_t::object:
+        return "an object";
+      case json::value_t::array:
+        return "an array";
+      case json::value_t::string:
+        return "a string";
+      case json::value_t::boolean:
+        return "a boolean";
+      case json::value_t::null:
+        return "null";
+      default:
+        return v.type_name();
+    }
+  }
+
+  const std::string& file() const { return file_; }
+
+ private:
+  std::string file_;
+  const std::map<std::string, std::size_t>& lines_;
+};
+
+DatasetInfo check_document(const json& root, const Checker& c) {
+  const Node doc{&root, "", ""};
+  if (!root.is_object()) c.fail(doc, fmt::format("expected a JSON object, found {}", Checker::type_name(root)));
+
+  // The format first: a file of another format or version should be reported as that, not as
+  // whatever key it happens to lack.
+  const Node format = c.get(doc, "format", fmt::format("expected \"{}\"", kDatasetFormat));
+  if (const std::string f = c.string(format); f != kDatasetFormat) {
+    c.fail(format, fmt::format("unsupported format {}; this reader reads \"{}\"", internal::quote(f), kDatasetFormat));
+  }
+
+  DatasetInfo info;
+  info.name = c.string(c.get(doc, "name"));
+  const Node epoch = c.get(doc, "epoch");
+  info.epoch = c.string(epoch);
+  if (const std::string why = sky::Instant::utc_iso_error(info.epoch); !why.empty()) c.fail(epoch, why);
+  const Node frame = c.get(doc, "reference_frame");
+  info.reference_frame = c.string(frame);
+  if (info.reference_frame.empty()) c.fail(frame, "empty reference frame name");
+
+  std::vector<std::pair<std::string, Node>> files;
+
+  const Node gyro = c.get(doc, "gyro");
+  c.object(gyro);
+  const Node gyro_file = c.get(gyro, "file");
+  info.gyro_file = c.file_name(gyro_file);
+  files.emplace_back(info.gyro_file, gyro_file);
+  if (const auto q = c.find(gyro, "q_body_sensor")) info.gyro.q_B_G = c.quaternion(*q);
+  info.gyro.arw = c.number_at_least_zero(c.get(gyro, "arw"));
+  info.gyro.rrw = c.number_at_least_zero(c.get(gyro, "rrw"));
+  if (const auto b = c.find(gyro, "bias_sigma")) info.gyro.bias_sigma = c.number_at_least_zero(*b);
+
+  const Node trackers = c.get(doc, "star_trackers");
+  c.expect(trackers, json::value_t::array, "an array");
+  if (trackers.value->empty()) c.fail(trackers, "at least one star tracker is required");
+  for (std::size_t i = 0; i < trackers.value->size(); ++i) {
+    const Node t = c.element(trackers, i);
+    c.object(t);
+    StarTracker tracker;
+    const Node id = c.get(t, "id");
+    tracker.id = c.string(id);
+    if (const auto problem = csv::text_field_problem(tracker.id)) {
+      c.fail(id, fmt::format("tracker id {} cannot appear in the tracker column of a CSV file: {}",
+                             internal::quote(tracker.id), *problem));
+    }
+    for (std::size_t j = 0; j < info.trackers.size(); ++j) {
+      if (info.trackers[j].id == tracker.id) {
+        c.fail(id, fmt::format("duplicate tracker id {} (also star_trackers[{}])", internal::quote(tracker.id), j));
+      }
+    }
+    tracker.q_B_S = c.quaternion(c.get(t, "q_body_sensor"));
+    tracker.sigma = c.number_positive(c.get(t, "sigma"));
+    info.trackers.push_back(std::move(tracker));
+  }
+
+  const Node stars = c.get(doc, "stars");
+  c.object(stars);
+  const Node stars_file = c.get(stars, "file");
+  info.stars_file = c.file_name(stars_file);
+  files.emplace_back(info.stars_file, stars_file);
+
+  if (const auto truth = c.find(doc, "truth")) {
+    c.object(*truth);
+    const Node truth_file = c.get(*truth, "file");
+    info.truth_file = c.file_name(truth_file);
+    files.emplace_back(*info.truth_file, truth_file);
+  }
+  for (std::size_t i = 0; i < files.size(); ++i) {
+    for (std::size_t j = 0; j < i; ++j) {
+      if (files[i].first == files[j].first) {
+        c.fail(files[i].second, fmt::format("file {} is also used by {}", internal::quote(files[i].first), files[j].second.name));
+      }
+    }
+  }
+  return info;
+}
+
+struct ParsedDocument {
+  DatasetInfo info;
+  std::map<std::string, std::size_t> lines;
+};
+
+ParsedDocument parse_document(std::string_view text, const std::string& file_name) {
+  internal::LocatedJson parsed = internal::parse_located_json(text, file_name);
+  ParsedDocument doc;
+  doc.lines = std::move(parsed.lines);
+  const Checker checker(file_name, doc.lines);
+  doc.info = check_document(parsed.root, checker);
+  return doc;
+}
+
+std::string read_whole_file(const std::filesystem::path& file) {
+  std::error_code dir_ec;
+  if (std::filesystem::is_directory(file, dir_ec)) throw InputError(file.string(), 0, "is a directory, not a file");
+  std::ifstream in(file, std::ios::binary);
+  if (!in.is_open()) {
+    std::error_code ec;
+    throw InputError(file.string(), 0, std::filesystem::exists(file, ec) ? "cannot open file" : "file not found");
+  }
+  std::string text;
+  char chunk[65536];
+  while (in.read(chunk, sizeof chunk) || in.gcount() > 0) {
+    text.append(chunk, static_cast<std::size_t>(in.gcount()));
+    if (text.size() > kMaxJsonBytes) {
+      throw InputError(file.string(), 0, fmt::format("file larger than {} bytes", kMaxJsonBytes));
+    }
+  }
+  if (in.bad()) throw InputError(file.string(), 0, "read error");
+  return text;
+}
+
+}  // namespace
+
+// =============================================================================================
+// dataset.json
+// =============================================================================================
+
+DatasetInfo parse_dataset_info(std::string_view json_text, const std::string& file_name) {
+  return parse_document(json_text, file_name).info;
+}
+
+DatasetInfo read_dataset_info(const std::filesystem::path& dir) {
+  const std::filesystem::path file = dir / "dataset.json";
+  const std::string text = read_whole_file(file);
+  ParsedDocument doc = parse_document(text, file.string());
+  auto check_exists = [&](const std::string& name, const std::string& pointer, const std::string& key) {
+    std::error_code ec;
+    if (!std::filesystem::is_regular_file(dir / name, ec)) {
+      const auto it = doc.lines.find(pointer);
+      throw InputError(file.string(), it == doc.lines.end() ? 0 : it->second,
+                       fmt::format("{}: file {} not found in {}", key, internal::quote(name), dir.string()));
+    }
+  };
+  check_exists(doc.info.gyro_file, "/gyro/file", "gyro.file");
+  check_exists(doc.info.stars_file, "/stars/file", "stars.file");
+  if (doc.info.truth_file) check_exists(*doc.info.truth_file, "/truth/file", "truth.file");
+  return std::move(doc.info);
+}
+
+std::string format_dataset_info(const DatasetInfo& info) {
+  using ojson = nlohmann::ordered_json;
+  auto quat = [](const Quaternion& q) { return ojson::array({q.x(), q.y(), q.z(), q.w()}); };
+  ojson doc;
+  doc["format"] = kDatasetFormat;
+  doc["name"] = info.name;
+  doc["epoch"] = info.epoch;
+  doc["reference_frame"] = info.reference_frame;
+  ojson gyro;
+  gyro["file"] = info.gyro_file;
+  gyro["q_body_sensor"] = quat(info.gyro.q_B_G);
+  gyro["arw"] = info.gyro.arw;
+  gyro["rrw"] = info.gyro.rrw;
+  if (info.gyro.bias_sigma) gyro["bias_sigma"] = *info.gyro.bias_sigma;
+  doc["gyro"] = std::move(gyro);
+  ojson trackers = ojson::array();
+  for (const StarTracker& t : info.trackers) {
+    ojson o;
+    o["id"] = t.id;
+    o["q_body_sensor"] = quat(t.q_B_S);
+    o["sigma"] = t.sigma;
+    trackers.push_back(std::move(o));
+  }
+  doc["star_trackers"] = std::move(trackers);
+  doc["stars"] = ojson{{"file", info.stars_file}};
+  if (info.truth_file) doc["truth"] = ojson{{"file", *info.truth_file}};
+  std::string text;
+  try {
+    // NaN and Inf come out as null, and invalid UTF-8 in a name would throw: both are rejected
+    // below or here.
+    text = doc.dump(2) + "\n";
+  } catch (const nlohmann::json::exception& e) {
+    throw std::invalid_argument(std::string("DatasetInfo cannot be written as JSON: ") + e.what());
+  }
+  // The writer accepts exactly what the reader accepts: check the text with the reader itself.
+  try {
+    (void)parse_document(text, "dataset.json");
+  } catch (const InputError& e) {
+    throw std::invalid_argument("invalid DatasetInfo: " + e.message());
+  }
+  return text;
+}
+
+void write_dataset_info(const std::filesystem::path& dir, const DatasetInfo& info) {
+  const std::string text = format_dataset_info(info);
+  AtomicFile file(dir / "dataset.json");
+  file.stream() << text;
+  file.commit();
+}
+
+// =============================================================================================
+// Whole datasets
+// =============================================================================================
+
+Dataset load_dataset(const std::filesystem::path& dir, TruthLoading truth) {
+  Dataset d;
+  d.info = read_dataset_info(dir);
+  {
+    GyroReader r(dir / d.info.gyro_file);
+    GyroSample s;
+    while (r.next(s)) d.gyro.push_back(s);
+  }
+  {
+    StarReader r(dir / d.info.stars_file, d.info.trackers);
+    StarExposure e;
+    while (r.next(e)) d.exposures.push_back(e);
+  }
+  if (d.info.truth_file && truth == TruthLoading::load) {
+    TruthReader r(dir / *d.info.truth_file);
+    AttitudeSample s;
+    while (r.next(s)) d.truth.push_back(s);
+  }
+  return d;
+}
+
+void write_dataset(const std::filesystem::path& dir, const DatasetInfo& info, std::span<const GyroSample> gyro,
+                   std::span<const StarExposure> exposures, std::optional<std::span<const AttitudeSample>> truth) {
+  if (info.truth_file.has_value() != truth.has_value()) {
+    throw std::invalid_argument(info.truth_file ? "write_dataset: info names a truth file but no truth was given"
+                                                : "write_dataset: truth given but info has no truth_file");
+  }
+  if (gyro.empty()) throw std::invalid_argument("write_dataset: no gyro samples");
+  if (exposures.empty()) throw std::invalid_argument("write_dataset: no star exposures");
+  if (truth && truth->empty()) throw std::invalid_argument("write_dataset: no truth samples");
+  const std::string json_text = format_dataset_info(info);
+  std::filesystem::create_directories(dir);
+
+  StarColumns columns;
+  for (const StarExposure& e : exposures) {
+    for (const StarObservation& s : e.stars) {
+      if (e.tracker < info.trackers.size() && s.sigma != info.trackers[e.tracker].sigma) columns.sigma = true;
+      if (!s.star_id.empty()) columns.star_id = true;
+    }
+  }
+
+  // Every file goes to its temporary first; nothing is published until all are complete.
+  GyroWriter gyro_writer(dir / info.gyro_file);
+  for (const GyroSample& s : gyro) gyro_writer.write(s);
+  StarWriter star_writer(dir / info.stars_file, info.trackers, columns);
+  for (const StarExposure& e : exposures) star_writer.write(e);
+  std::optional<TruthWriter> truth_writer;
+  if (truth) {
+    const bool with_bias = !truth->empty() && truth->front().bias.has_value();
+    truth_writer.emplace(dir / *info.truth_file, with_bias);
+    for (const AttitudeSample& s : *truth) truth_writer->write(s);
+  }
+  AtomicFile json_file(dir / "dataset.json");
+  json_file.stream() << json_text;
+
+  gyro_writer.commit();
+  star_writer.commit();
+  if (truth_writer) truth_writer->commit();
+  json_file.commit();
+}
+
+void write_dataset(const std::filesystem::path& dir, const Dataset& d) {
+  std::optional<std::span<const AttitudeSample>> truth;
+  if (d.info.truth_file) truth = std::span<const AttitudeSample>(d.truth);
+  write_dataset(dir, d.info, d.gyro, d.exposures, truth);
+}
+
+}  // namespace hamilton::io

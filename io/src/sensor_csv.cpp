@@ -1,0 +1,340 @@
+// The sensor CSVs: gyro.csv, stars.csv and truth.csv (their streaming readers and writers).
+#include <hamilton/io/dataset.hpp>
+#include <hamilton/internal/text.hpp>
+#include <hamilton/core/input_error.hpp>
+
+#include "dataset_internal.hpp"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <cmath>
+#include <iterator>
+#include <stdexcept>
+#include <utility>
+
+namespace hamilton::io {
+
+using namespace detail;
+
+namespace {
+
+// Reads columns i, i+1, i+2 as a unit vector named `what` (e.g. "b" for bx,by,bz).
+Eigen::Vector3d read_unit_vector(const csv::Reader& r, std::size_t i, const char* what) {
+  const Eigen::Vector3d v(r.number(i), r.number(i + 1), r.number(i + 2));
+  const std::string cols = fmt::format("{},{},{}", r.columns()[i], r.columns()[i + 1], r.columns()[i + 2]);
+  if (v.x() == 0.0 && v.y() == 0.0 && v.z() == 0.0) {
+    r.fail(fmt::format("columns {}: {} is the zero vector; expected a unit vector", cols, what));
+  }
+  const double n = v.stableNorm();
+  if (!(std::abs(n - 1.0) <= kUnitVectorTolerance)) {
+    r.fail(fmt::format("columns {}: {} is not a unit vector: norm {} differs from 1 by more than {}", cols, what, n,
+                       kUnitVectorTolerance));
+  }
+  return v;
+}
+
+[[noreturn]] void no_data_rows(const csv::Reader& r) {
+  throw InputError(r.file_name(), r.line() + 1, "no data rows (the file has only a header)");
+}
+
+// ---- writer checks -----------------------------------------------------------------------------
+
+void check_unit_vector(const std::string& writer, std::size_t index, const Eigen::Vector3d& v, const char* what) {
+  if (!finite3(v)) bad_data(writer, index, fmt::format("{} is not finite", what));
+  if (!(std::abs(v.stableNorm() - 1.0) <= kUnitVectorTolerance)) {
+    bad_data(writer, index, fmt::format("{} is not a unit vector (norm {})", what, v.stableNorm()));
+  }
+}
+
+std::vector<StarTracker> checked_trackers(std::span<const StarTracker> trackers) {
+  for (std::size_t i = 0; i < trackers.size(); ++i) {
+    if (const auto p = csv::text_field_problem(trackers[i].id)) {
+      throw std::invalid_argument(fmt::format("StarWriter: tracker {} id {}: {}", i, internal::quote(trackers[i].id), *p));
+    }
+    for (std::size_t j = 0; j < i; ++j) {
+      if (trackers[j].id == trackers[i].id) {
+        throw std::invalid_argument(fmt::format("StarWriter: duplicate tracker id {}", internal::quote(trackers[i].id)));
+      }
+    }
+  }
+  return {trackers.begin(), trackers.end()};
+}
+
+}  // namespace
+
+// =============================================================================================
+// gyro.csv
+// =============================================================================================
+
+GyroReader::GyroReader(const std::filesystem::path& file) : csv_(csv::Reader::open(file)) { init(); }
+GyroReader::GyroReader(std::istream& in, std::string file_name) : csv_(in, std::move(file_name)) { init(); }
+
+void GyroReader::init() { csv_.read_header({.required = {"t", "wx", "wy", "wz"}}); }
+
+bool GyroReader::next(GyroSample& out) {
+  if (!csv_.next()) {
+    if (rows_ == 0) no_data_rows(csv_);
+    return false;
+  }
+  const double t = csv_.number(0);
+  check_increasing(csv_, rows_, t, last_t_, last_line_);
+  out.t = t;
+  out.omega_G = Eigen::Vector3d(csv_.number(1), csv_.number(2), csv_.number(3));
+  last_t_ = t;
+  last_line_ = csv_.line();
+  ++rows_;
+  return true;
+}
+
+GyroWriter::GyroWriter(const std::filesystem::path& file) : file_(file) { put_header(file_, "t,wx,wy,wz"); }
+
+void GyroWriter::write(const GyroSample& s) {
+  check_time("GyroWriter", rows_, s.t, last_t_, /*strictly=*/true);
+  if (!finite3(s.omega_G)) bad_data("GyroWriter", rows_, "rate is not finite");
+  fmt::format_to(std::back_inserter(buf_), "{}", s.t);
+  append_vec(buf_, s.omega_G);
+  buf_ += '\n';
+  put(file_, buf_);
+  last_t_ = s.t;
+  ++rows_;
+}
+
+void GyroWriter::commit() {
+  if (rows_ == 0) throw std::invalid_argument("GyroWriter: no samples (a gyro file needs at least one row)");
+  file_.commit();
+}
+
+// =============================================================================================
+// stars.csv
+// =============================================================================================
+
+StarReader::StarReader(const std::filesystem::path& file, std::span<const StarTracker> trackers)
+    : csv_(csv::Reader::open(file)) {
+  init(trackers);
+}
+StarReader::StarReader(std::istream& in, std::string file_name, std::span<const StarTracker> trackers)
+    : csv_(in, std::move(file_name)) {
+  init(trackers);
+}
+
+void StarReader::init(std::span<const StarTracker> trackers) {
+  for (std::size_t i = 0; i < trackers.size(); ++i) {
+    tracker_index_.emplace(trackers[i].id, i);
+    tracker_sigma_.push_back(trackers[i].sigma);
+  }
+  csv_.read_header({.required = {"t", "tracker", "bx", "by", "bz", "rx", "ry", "rz"},
+                    .optional = {"sigma", "star_id"},
+                    .may_be_empty = {"star_id"}});
+  sigma_col_ = csv_.column("sigma");
+  star_id_col_ = csv_.column("star_id");
+}
+
+void StarReader::parse_row() {
+  const double t = csv_.number(0);
+  if (rows_ > 0 && t < pending_t_) {
+    csv_.fail(0, fmt::format("time not increasing: t = {} after t = {} on line {} (t must be non-decreasing)", t,
+                             pending_t_, pending_line_));
+  }
+  const std::string_view id = csv_.text(1);
+  const auto it = tracker_index_.find(id);
+  if (it == tracker_index_.end()) {
+    std::string known;
+    std::size_t n = 0;
+    for (const auto& [name, index] : tracker_index_) {
+      if (n++ == 8) {
+        known += ", ...";
+        break;
+      }
+      known += (known.empty() ? "" : ", ") + name;
+    }
+    csv_.fail(1, fmt::format("unknown tracker id {} (dataset.json defines: {})", internal::quote(id), known));
+  }
+  pending_star_.b_S = read_unit_vector(csv_, 2, "b");
+  pending_star_.r_I = read_unit_vector(csv_, 5, "r");
+  if (sigma_col_) {
+    const double sigma = csv_.number(*sigma_col_);
+    if (!(sigma > 0.0)) csv_.fail(*sigma_col_, fmt::format("sigma must be > 0, found {}", sigma));
+    pending_star_.sigma = sigma;
+  } else {
+    pending_star_.sigma = tracker_sigma_[it->second];
+  }
+  if (star_id_col_) {
+    pending_star_.star_id.assign(csv_.text(*star_id_col_));
+  } else {
+    pending_star_.star_id.clear();
+  }
+  pending_t_ = t;
+  pending_tracker_ = it->second;
+  pending_line_ = csv_.line();
+  ++rows_;
+}
+
+bool StarReader::next(StarExposure& out) {
+  if (!have_pending_) {
+    if (at_end_) return false;
+    if (!csv_.next()) {
+      at_end_ = true;
+      if (rows_ == 0) no_data_rows(csv_);
+      return false;
+    }
+    parse_row();
+  }
+  have_pending_ = false;
+  out.t = pending_t_;
+  out.tracker = pending_tracker_;
+  out.stars.clear();
+  out.stars.push_back(std::move(pending_star_));
+  exposure_line_ = pending_line_;
+
+  // One exposure per tracker and time: remember which trackers were seen at this t.
+  if (!have_t_ || out.t != current_t_) {
+    trackers_at_t_.clear();
+    tracker_line_at_t_.clear();
+    current_t_ = out.t;
+    have_t_ = true;
+  } else {
+    for (std::size_t k = 0; k < trackers_at_t_.size(); ++k) {
+      if (trackers_at_t_[k] == out.tracker) {
+        throw InputError(csv_.file_name(), exposure_line_,
+                         fmt::format("column 'tracker': tracker {} already has an exposure at t = {} (line {}); "
+                                     "the rows of one exposure must be consecutive",
+                                     internal::quote(csv_.field(1)), out.t, tracker_line_at_t_[k]));
+      }
+    }
+  }
+  trackers_at_t_.push_back(out.tracker);
+  tracker_line_at_t_.push_back(exposure_line_);
+
+  while (csv_.next()) {
+    parse_row();
+    if (pending_t_ == out.t && pending_tracker_ == out.tracker) {
+      out.stars.push_back(std::move(pending_star_));
+      exposure_line_ = pending_line_;
+      continue;
+    }
+    have_pending_ = true;
+    return true;
+  }
+  at_end_ = true;
+  return true;
+}
+
+StarWriter::StarWriter(const std::filesystem::path& file, std::span<const StarTracker> trackers, StarColumns columns)
+    : file_(file), trackers_(checked_trackers(trackers)), columns_(columns) {
+  std::string header = "t,tracker,bx,by,bz,rx,ry,rz";
+  if (columns_.sigma) header += ",sigma";
+  if (columns_.star_id) header += ",star_id";
+  put_header(file_, header);
+}
+
+void StarWriter::write(const StarExposure& e) {
+  const std::string w = "StarWriter";
+  check_time(w, rows_, e.t, last_t_, /*strictly=*/false);
+  if (e.tracker >= trackers_.size()) bad_data(w, rows_, fmt::format("tracker index {} out of range", e.tracker));
+  if (e.stars.empty()) bad_data(w, rows_, "an exposure needs at least one star");
+  if (rows_ == 0 || e.t != last_t_) trackers_at_t_.clear();
+  if (std::find(trackers_at_t_.begin(), trackers_at_t_.end(), e.tracker) != trackers_at_t_.end()) {
+    bad_data(w, rows_, fmt::format("tracker {} already has an exposure at t = {}", trackers_[e.tracker].id, e.t));
+  }
+  const StarTracker& tracker = trackers_[e.tracker];
+  for (const StarObservation& s : e.stars) {
+    check_unit_vector(w, rows_, s.b_S, "b");
+    check_unit_vector(w, rows_, s.r_I, "r");
+    if (!(s.sigma > 0.0) || !std::isfinite(s.sigma)) bad_data(w, rows_, fmt::format("sigma {} is not > 0", s.sigma));
+    if (!columns_.sigma && s.sigma != tracker.sigma) {
+      bad_data(w, rows_, "sigma differs from the tracker's default but the file has no sigma column");
+    }
+    if (const auto p = csv::text_field_problem(s.star_id, /*allow_empty=*/true)) {
+      bad_data(w, rows_, fmt::format("star_id {}: {}", internal::quote(s.star_id), *p));
+    }
+    if (!columns_.star_id && !s.star_id.empty()) bad_data(w, rows_, "star_id given but the file has no star_id column");
+  }
+  for (const StarObservation& s : e.stars) {
+    fmt::format_to(std::back_inserter(buf_), "{},{}", e.t, tracker.id);
+    append_vec(buf_, s.b_S);
+    append_vec(buf_, s.r_I);
+    if (columns_.sigma) fmt::format_to(std::back_inserter(buf_), ",{}", s.sigma);
+    if (columns_.star_id) {
+      buf_ += ',';
+      buf_ += s.star_id;
+    }
+    buf_ += '\n';
+  }
+  put(file_, buf_);
+  trackers_at_t_.push_back(e.tracker);
+  last_t_ = e.t;
+  ++rows_;
+}
+
+void StarWriter::commit() {
+  if (rows_ == 0) throw std::invalid_argument("StarWriter: no exposures (a stars file needs at least one row)");
+  file_.commit();
+}
+
+// =============================================================================================
+// truth.csv
+// =============================================================================================
+
+TruthReader::TruthReader(const std::filesystem::path& file) : csv_(csv::Reader::open(file)) { init(); }
+TruthReader::TruthReader(std::istream& in, std::string file_name) : csv_(in, std::move(file_name)) { init(); }
+
+void TruthReader::init() {
+  csv_.read_header({.required = {"t", "qx", "qy", "qz", "qw"}, .optional = {"bx", "by", "bz"}});
+  const char* names[3] = {"bx", "by", "bz"};
+  int present = 0;
+  for (int i = 0; i < 3; ++i) {
+    bias_col_[i] = csv_.column(names[i]);
+    present += bias_col_[i] ? 1 : 0;
+  }
+  if (present != 0 && present != 3) {
+    csv_.fail("the bias columns bx,by,bz must be given all together or not at all");
+  }
+}
+
+bool TruthReader::next(AttitudeSample& out) {
+  if (!csv_.next()) {
+    if (rows_ == 0) no_data_rows(csv_);
+    return false;
+  }
+  const double t = csv_.number(0);
+  check_increasing(csv_, rows_, t, last_t_, last_line_);
+  out.t = t;
+  out.q_I_B = read_quaternion(csv_, 1);
+  if (bias_col_[0]) {
+    out.bias = Eigen::Vector3d(csv_.number(*bias_col_[0]), csv_.number(*bias_col_[1]), csv_.number(*bias_col_[2]));
+  } else {
+    out.bias.reset();
+  }
+  last_t_ = t;
+  last_line_ = csv_.line();
+  ++rows_;
+  return true;
+}
+
+TruthWriter::TruthWriter(const std::filesystem::path& file, bool with_bias) : file_(file), with_bias_(with_bias) {
+  put_header(file_, with_bias_ ? "t,qx,qy,qz,qw,bx,by,bz" : "t,qx,qy,qz,qw");
+}
+
+void TruthWriter::write(const AttitudeSample& s) {
+  const std::string w = "TruthWriter";
+  check_time(w, rows_, s.t, last_t_, /*strictly=*/true);
+  check_quaternion(w, rows_, s.q_I_B);
+  if (with_bias_ != s.bias.has_value()) {
+    bad_data(w, rows_, with_bias_ ? "no bias, but the file has bias columns" : "a bias, but the file has no bias columns");
+  }
+  if (s.bias && !finite3(*s.bias)) bad_data(w, rows_, "bias is not finite");
+  fmt::format_to(std::back_inserter(buf_), "{},{},{},{},{}", s.t, s.q_I_B.x(), s.q_I_B.y(), s.q_I_B.z(), s.q_I_B.w());
+  if (s.bias) append_vec(buf_, *s.bias);
+  buf_ += '\n';
+  put(file_, buf_);
+  last_t_ = s.t;
+  ++rows_;
+}
+
+void TruthWriter::commit() {
+  if (rows_ == 0) throw std::invalid_argument("TruthWriter: no samples (a truth file needs at least one row)");
+  file_.commit();
+}
+
+}  // namespace hamilton::io
