@@ -12,9 +12,10 @@
 
 #include <cmath>
 #include <cstddef>
-#include <iterator>
 #include <stdexcept>
 #include <string>
+#include <string_view>
+#include <vector>
 
 namespace hamilton::io::detail {
 
@@ -72,15 +73,65 @@ inline void check_time(const std::string& writer, std::size_t index, double t, d
   }
 }
 
-inline void put_header(AtomicFile& file, const std::string& header) { file.stream() << header << '\n'; }
+// ---- the row writer -------------------------------------------------------------------------------
 
-inline void put(AtomicFile& file, std::string& buf) {
-  file.stream().write(buf.data(), static_cast<std::streamsize>(buf.size()));
-  buf.clear();
-}
+// One CSV record of a dataset writer (GyroWriter, StarWriter, TruthWriter, EstimateWriter): the
+// one place where they turn values into fields, so that every number is written in the same
+// shortest round-trip form (csv::append_number) and read back bit for bit. The record is built in
+// `buffer`, which the writer keeps so that its capacity is reused from row to row, and end_row()
+// hands it to `file`. Both must outlive the CsvRowWriter.
+class CsvRowWriter {
+ public:
+  CsvRowWriter(AtomicFile& file, std::string& buffer) : file_(file), buf_(buffer) { buf_.clear(); }
 
-inline void append_vec(std::string& buf, const Eigen::Vector3d& v) {
-  fmt::format_to(std::back_inserter(buf), ",{},{},{}", v.x(), v.y(), v.z());
+  /// A number field. Precondition: finite (the writers check their data first).
+  void append(double value) {
+    separate();
+    csv::append_number(buf_, value);
+  }
+  /// Three number fields x, y, z.
+  void append(const Eigen::Vector3d& v) {
+    append(v.x());
+    append(v.y());
+    append(v.z());
+  }
+  /// Four number fields x, y, z, w (the dataset's scalar-last order).
+  void append(const Quaternion& q) {
+    append(q.x());
+    append(q.y());
+    append(q.z());
+    append(q.w());
+  }
+  /// A text field, written as given. Precondition: it passed csv::text_field_problem (empty only
+  /// in a column that may be empty).
+  void append(std::string_view text) {
+    separate();
+    buf_ += text;
+  }
+  /// Ends the record and writes it to the file.
+  void end_row() {
+    buf_ += '\n';
+    file_.stream().write(buf_.data(), static_cast<std::streamsize>(buf_.size()));
+    buf_.clear();
+    first_field_ = true;
+  }
+
+ private:
+  void separate() {
+    if (!first_field_) buf_ += ',';
+    first_field_ = false;
+  }
+
+  AtomicFile& file_;
+  std::string& buf_;
+  bool first_field_ = true;
+};
+
+// Writes the header line: the column names in order. Precondition: each is a valid text field.
+inline void write_header(AtomicFile& file, std::string& buffer, const std::vector<std::string>& columns) {
+  CsvRowWriter header(file, buffer);
+  for (const std::string& c : columns) header.append(std::string_view(c));
+  header.end_row();
 }
 
 }  // namespace hamilton::io::detail

@@ -8,7 +8,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <iterator>
 #include <stdexcept>
 #include <utility>
 
@@ -26,8 +25,7 @@ const std::vector<std::string> kEstimateColumns = {
 
 EstimateWriter::EstimateWriter(const std::filesystem::path& file, std::vector<std::string> extra_columns)
     : file_(file), extra_count_(extra_columns.size()) {
-  std::string header;
-  for (const std::string& c : kEstimateColumns) header += (header.empty() ? "" : ",") + c;
+  std::vector<std::string> header = kEstimateColumns;
   for (std::size_t i = 0; i < extra_columns.size(); ++i) {
     const std::string& c = extra_columns[i];
     if (const auto p = csv::text_field_problem(c)) {
@@ -38,9 +36,9 @@ EstimateWriter::EstimateWriter(const std::filesystem::path& file, std::vector<st
             extra_columns.begin() + static_cast<std::ptrdiff_t>(i)) {
       throw std::invalid_argument(fmt::format("EstimateWriter: duplicate column name {}", internal::quote(c)));
     }
-    header += ',' + c;
+    header.push_back(c);
   }
-  put_header(file_, header);
+  write_header(file_, buf_, header);
 }
 
 void EstimateWriter::write(const EstimateRow& r) {
@@ -60,13 +58,14 @@ void EstimateWriter::write(const EstimateRow& r) {
   }
   // The format fixes the sign: qw >= 0. signbit also catches w = -0.0, so "-0" never appears.
   const Quaternion q = std::signbit(r.q_I_B.w()) ? -r.q_I_B : r.q_I_B;
-  fmt::format_to(std::back_inserter(buf_), "{},{},{},{},{}", r.t, q.x(), q.y(), q.z(), q.w());
-  append_vec(buf_, r.bias);
-  append_vec(buf_, r.sigma_att);
-  append_vec(buf_, r.sigma_bias);
-  for (const double v : r.extra) fmt::format_to(std::back_inserter(buf_), ",{}", v);
-  buf_ += '\n';
-  put(file_, buf_);
+  CsvRowWriter row(file_, buf_);
+  row.append(r.t);
+  row.append(q);
+  row.append(r.bias);
+  row.append(r.sigma_att);
+  row.append(r.sigma_bias);
+  for (const double v : r.extra) row.append(v);
+  row.end_row();
   last_t_ = r.t;
   ++rows_;
 }

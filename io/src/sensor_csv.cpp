@@ -9,7 +9,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <iterator>
 #include <stdexcept>
 #include <utility>
 
@@ -87,15 +86,17 @@ bool GyroReader::next(GyroSample& out) {
   return true;
 }
 
-GyroWriter::GyroWriter(const std::filesystem::path& file) : file_(file) { put_header(file_, "t,wx,wy,wz"); }
+GyroWriter::GyroWriter(const std::filesystem::path& file) : file_(file) {
+  write_header(file_, buf_, {"t", "wx", "wy", "wz"});
+}
 
 void GyroWriter::write(const GyroSample& s) {
   check_time("GyroWriter", rows_, s.t, last_t_, /*strictly=*/true);
   if (!finite3(s.omega_G)) bad_data("GyroWriter", rows_, "rate is not finite");
-  fmt::format_to(std::back_inserter(buf_), "{}", s.t);
-  append_vec(buf_, s.omega_G);
-  buf_ += '\n';
-  put(file_, buf_);
+  CsvRowWriter row(file_, buf_);
+  row.append(s.t);
+  row.append(s.omega_G);
+  row.end_row();
   last_t_ = s.t;
   ++rows_;
 }
@@ -222,10 +223,10 @@ bool StarReader::next(StarExposure& out) {
 
 StarWriter::StarWriter(const std::filesystem::path& file, std::span<const StarTracker> trackers, StarColumns columns)
     : file_(file), trackers_(checked_trackers(trackers)), columns_(columns) {
-  std::string header = "t,tracker,bx,by,bz,rx,ry,rz";
-  if (columns_.sigma) header += ",sigma";
-  if (columns_.star_id) header += ",star_id";
-  put_header(file_, header);
+  std::vector<std::string> header = {"t", "tracker", "bx", "by", "bz", "rx", "ry", "rz"};
+  if (columns_.sigma) header.emplace_back("sigma");
+  if (columns_.star_id) header.emplace_back("star_id");
+  write_header(file_, buf_, header);
 }
 
 void StarWriter::write(const StarExposure& e) {
@@ -250,18 +251,16 @@ void StarWriter::write(const StarExposure& e) {
     }
     if (!columns_.star_id && !s.star_id.empty()) bad_data(w, rows_, "star_id given but the file has no star_id column");
   }
+  CsvRowWriter row(file_, buf_);
   for (const StarObservation& s : e.stars) {
-    fmt::format_to(std::back_inserter(buf_), "{},{}", e.t, tracker.id);
-    append_vec(buf_, s.b_S);
-    append_vec(buf_, s.r_I);
-    if (columns_.sigma) fmt::format_to(std::back_inserter(buf_), ",{}", s.sigma);
-    if (columns_.star_id) {
-      buf_ += ',';
-      buf_ += s.star_id;
-    }
-    buf_ += '\n';
+    row.append(e.t);
+    row.append(std::string_view(tracker.id));
+    row.append(s.b_S);
+    row.append(s.r_I);
+    if (columns_.sigma) row.append(s.sigma);
+    if (columns_.star_id) row.append(std::string_view(s.star_id));
+    row.end_row();
   }
-  put(file_, buf_);
   trackers_at_t_.push_back(e.tracker);
   last_t_ = e.t;
   ++rows_;
@@ -313,7 +312,9 @@ bool TruthReader::next(AttitudeSample& out) {
 }
 
 TruthWriter::TruthWriter(const std::filesystem::path& file, bool with_bias) : file_(file), with_bias_(with_bias) {
-  put_header(file_, with_bias_ ? "t,qx,qy,qz,qw,bx,by,bz" : "t,qx,qy,qz,qw");
+  std::vector<std::string> header = {"t", "qx", "qy", "qz", "qw"};
+  if (with_bias_) header.insert(header.end(), {"bx", "by", "bz"});
+  write_header(file_, buf_, header);
 }
 
 void TruthWriter::write(const AttitudeSample& s) {
@@ -324,10 +325,11 @@ void TruthWriter::write(const AttitudeSample& s) {
     bad_data(w, rows_, with_bias_ ? "no bias, but the file has bias columns" : "a bias, but the file has no bias columns");
   }
   if (s.bias && !finite3(*s.bias)) bad_data(w, rows_, "bias is not finite");
-  fmt::format_to(std::back_inserter(buf_), "{},{},{},{},{}", s.t, s.q_I_B.x(), s.q_I_B.y(), s.q_I_B.z(), s.q_I_B.w());
-  if (s.bias) append_vec(buf_, *s.bias);
-  buf_ += '\n';
-  put(file_, buf_);
+  CsvRowWriter row(file_, buf_);
+  row.append(s.t);
+  row.append(s.q_I_B);
+  if (s.bias) row.append(*s.bias);
+  row.end_row();
   last_t_ = s.t;
   ++rows_;
 }
