@@ -132,12 +132,12 @@ app::EstimateResult mekf_from_wrong_attitude(const io::Dataset& data, const Quat
       io::EstimateRow row;
       row.t = e.t;
       row.q_I_B = e.q_I_B;
-      row.bias = e.bias_B;
+      row.bias_B = e.bias_B;
       for (int i = 0; i < 3; ++i) {
         row.sigma_att[i] = std::sqrt(e.P(i, i));
-        row.sigma_bias[i] = std::sqrt(e.P(3 + i, 3 + i));
+        row.sigma_bias_B[i] = std::sqrt(e.P(3 + i, 3 + i));
       }
-      row.extra = {e.P(0, 1), e.P(0, 2), e.P(1, 2)};
+      row.cov_att_offdiag = Eigen::Vector3d(e.P(0, 1), e.P(0, 2), e.P(1, 2));
       if (r.rows.empty() || r.rows.back().t < row.t) r.rows.push_back(row);
     }
   };

@@ -44,13 +44,13 @@ io::EstimateRow make_row(double t, const Quaternion& q, const Eigen::Vector3d& b
   io::EstimateRow r;
   r.t = t;
   r.q_I_B = q;
-  r.bias = bias;
+  r.bias_B = bias;
   // A covariance that lost its last digits of positivity must not turn into a NaN σ.
   for (int i = 0; i < 3; ++i) {
     r.sigma_att[i] = std::sqrt(std::max(P(i, i), 0.0));
-    r.sigma_bias[i] = std::sqrt(std::max(P(3 + i, 3 + i), 0.0));
+    r.sigma_bias_B[i] = std::sqrt(std::max(P(3 + i, 3 + i), 0.0));
   }
-  r.extra = {P(0, 1), P(0, 2), P(1, 2)};
+  r.cov_att_offdiag = Eigen::Vector3d(P(0, 1), P(0, 2), P(1, 2));
   return r;
 }
 
@@ -186,7 +186,7 @@ void write_estimate(const std::filesystem::path& path, const io::DatasetInfo& in
   if (format == OutputFormat::aem) {
     std::vector<AttitudeSample> samples;
     samples.reserve(result.rows.size());
-    for (const io::EstimateRow& r : result.rows) samples.push_back({r.t, r.q_I_B, r.bias});
+    for (const io::EstimateRow& r : result.rows) samples.push_back({r.t, r.q_I_B, r.bias_B});
     io::AemWriteOptions o;
     o.inertial_frame = info.reference_frame;
     o.header_comments = {"hamilton estimate of q_I_B (REF_FRAME_A = inertial, REF_FRAME_B = body)"};
@@ -198,7 +198,7 @@ void write_estimate(const std::filesystem::path& path, const io::DatasetInfo& in
     return;
   }
   try {
-    io::EstimateWriter writer(path, evaluation::kAttitudeCovarianceColumns);
+    io::EstimateWriter writer(path, {.cov_att_offdiag = true});
     for (const io::EstimateRow& r : result.rows) writer.write(r);
     writer.commit();
   } catch (const std::system_error& e) {

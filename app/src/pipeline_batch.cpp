@@ -20,12 +20,12 @@ io::EstimateRow to_row(const batch::BatchEpoch& e) {
   io::EstimateRow r;
   r.t = e.t;
   r.q_I_B = e.q_I_B;
-  r.bias = e.bias_B;
+  r.bias_B = e.bias_B;
   for (int i = 0; i < 3; ++i) {
     r.sigma_att[i] = std::sqrt(std::max(e.P(i, i), 0.0));
-    r.sigma_bias[i] = std::sqrt(std::max(e.P(3 + i, 3 + i), 0.0));
+    r.sigma_bias_B[i] = std::sqrt(std::max(e.P(3 + i, 3 + i), 0.0));
   }
-  r.extra = {e.P(0, 1), e.P(0, 2), e.P(1, 2)};
+  r.cov_att_offdiag = Eigen::Vector3d(e.P(0, 1), e.P(0, 2), e.P(1, 2));
   return r;
 }
 

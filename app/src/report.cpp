@@ -174,8 +174,8 @@ EvaluationPlots write_evaluation_plots(const std::filesystem::path& out_dir, con
     while (est.next(row)) {
       for (std::size_t i = 0; i < 3; ++i) {
         const auto a = static_cast<Eigen::Index>(i);
-        const double b = row.bias[a] * kDegPerHourPerRadPerSec;
-        const double s3 = 3.0 * row.sigma_bias[a] * kDegPerHourPerRadPerSec;
+        const double b = row.bias_B[a] * kDegPerHourPerRadPerSec;
+        const double s3 = 3.0 * row.sigma_bias_B[a] * kDegPerHourPerRadPerSec;
         Panel& p = fig.panels[i];
         p.bands[0].x.push_back(row.t);
         p.bands[0].low.push_back(b - s3);
@@ -185,7 +185,7 @@ EvaluationPlots write_evaluation_plots(const std::filesystem::path& out_dir, con
         // Compared points are a subsequence of the rows, in the same (strictly increasing) order.
         if (j < t_points.size() && t_points[j] == row.t) {
           p.lines[1].x.push_back(row.t);
-          p.lines[1].y.push_back((row.bias[a] + bias_error[j][a]) * kDegPerHourPerRadPerSec);
+          p.lines[1].y.push_back((row.bias_B[a] + bias_error[j][a]) * kDegPerHourPerRadPerSec);
         }
       }
       if (j < t_points.size() && t_points[j] == row.t) ++j;

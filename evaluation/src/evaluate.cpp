@@ -41,17 +41,8 @@ EvaluationSummary evaluate_estimate(const std::filesystem::path& truth_csv, cons
   io::TruthReader truth(truth_csv);
   io::EstimateReader estimate(estimate_csv);
 
-  // Locate the optional covariance columns once.
-  std::optional<std::size_t> cov_col[3];
-  const auto& extra = estimate.extra_columns();
-  for (int i = 0; i < 3; ++i) {
-    const auto it = std::find(extra.begin(), extra.end(), kAttitudeCovarianceColumns[i]);
-    if (it != extra.end()) cov_col[i] = static_cast<std::size_t>(it - extra.begin());
-  }
-  const bool full = cov_col[0] && cov_col[1] && cov_col[2];
-
   EvaluationSummary s;
-  s.full_covariance = full;
+  s.full_covariance = estimate.has_cov_att_offdiag();
   AttitudeSample before, after;
   // before's bias as a plain flag and vector: g++ 12 -O3 reports a false maybe-uninitialized for
   // arithmetic on a copied optional<Eigen::Vector3d>.
@@ -101,12 +92,13 @@ EvaluationSummary evaluate_estimate(const std::filesystem::path& truth_csv, cons
     p.t = row.t;
     p.dtheta = boxminus(ref_q, row.q_I_B);
     p.sigma_att = row.sigma_att;
-    p.sigma_bias = row.sigma_bias;
+    p.sigma_bias = row.sigma_bias_B;
     Eigen::Matrix3d P = row.sigma_att.cwiseAbs2().asDiagonal();
-    if (full) {
-      P(0, 1) = P(1, 0) = row.extra[*cov_col[0]];
-      P(0, 2) = P(2, 0) = row.extra[*cov_col[1]];
-      P(1, 2) = P(2, 1) = row.extra[*cov_col[2]];
+    if (row.cov_att_offdiag) {
+      const Eigen::Vector3d& c = *row.cov_att_offdiag;  // (xy, xz, yz)
+      P(0, 1) = P(1, 0) = c.x();
+      P(0, 2) = P(2, 0) = c.y();
+      P(1, 2) = P(2, 1) = c.z();
     }
     const Eigen::LDLT<Eigen::Matrix3d> ldlt(P);
     if (ldlt.info() != Eigen::Success || !ldlt.isPositive() || ldlt.vectorD().minCoeff() <= 0) {
@@ -114,7 +106,7 @@ EvaluationSummary evaluate_estimate(const std::filesystem::path& truth_csv, cons
     }
     p.nees_att = p.dtheta.dot(ldlt.solve(p.dtheta));
     if (ref_has_bias) {
-      p.bias_error = ref_bias - row.bias;
+      p.bias_error = ref_bias - row.bias_B;
     } else {
       bias_known = false;
     }

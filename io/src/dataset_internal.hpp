@@ -2,6 +2,7 @@
 // sensor_csv.cpp and estimate_file.cpp. Not installed; only io/src includes it.
 #pragma once
 
+#include <hamilton/core/input_error.hpp>
 #include <hamilton/core/quaternion.hpp>
 #include <hamilton/io/atomic_file.hpp>
 #include <hamilton/io/csv.hpp>
@@ -12,6 +13,7 @@
 
 #include <cmath>
 #include <cstddef>
+#include <optional>
 #include <stdexcept>
 #include <string>
 #include <string_view>
@@ -20,6 +22,10 @@
 namespace hamilton::io::detail {
 
 // ---- reader checks -------------------------------------------------------------------------------
+
+[[noreturn]] inline void no_data_rows(const csv::Reader& r) {
+  throw InputError(r.file_name(), r.line() + 1, "no data rows (the file has only a header)");
+}
 
 // Reads columns i..i+3 as a quaternion [x, y, z, w] of unit norm.
 inline Quaternion read_quaternion(const csv::Reader& r, std::size_t i) {
@@ -37,13 +43,24 @@ inline Quaternion read_quaternion(const csv::Reader& r, std::size_t i) {
   return q;
 }
 
-// The strictly increasing time check shared by gyro, truth and estimate files.
-inline void check_increasing(const csv::Reader& r, std::size_t rows, double t, double last_t, std::size_t last_line) {
-  if (rows == 0) return;
+// Advances `r` to its next record and returns its t, checked to be after the t of the previous
+// record (`rows` records read so far, the last at `last_t` on `last_line`): the protocol of the
+// files whose t is strictly increasing (gyro, truth, estimate). nullopt at the end of the file,
+// where a file without any record is an error when `rows_required`. The caller updates the three
+// counters once it has read the rest of the record.
+inline std::optional<double> next_increasing_t(csv::Reader& r, std::size_t rows, double last_t,
+                                               std::size_t last_line, bool rows_required) {
+  if (!r.next()) {
+    if (rows == 0 && rows_required) no_data_rows(r);
+    return std::nullopt;
+  }
+  const double t = r.number(0);
+  if (rows == 0) return t;
   if (t == last_t) r.fail(0, fmt::format("duplicate time t = {} (also on line {})", t, last_line));
   if (t < last_t) {
     r.fail(0, fmt::format("time not increasing: t = {} after t = {} on line {}", t, last_t, last_line));
   }
+  return t;
 }
 
 // ---- writer checks -------------------------------------------------------------------------------

@@ -33,10 +33,6 @@ Eigen::Vector3d read_unit_vector(const csv::Reader& r, std::size_t i, const char
   return v;
 }
 
-[[noreturn]] void no_data_rows(const csv::Reader& r) {
-  throw InputError(r.file_name(), r.line() + 1, "no data rows (the file has only a header)");
-}
-
 // ---- writer checks -----------------------------------------------------------------------------
 
 void check_unit_vector(const std::string& writer, std::size_t index, const Eigen::Vector3d& v, const char* what) {
@@ -72,15 +68,11 @@ GyroReader::GyroReader(std::istream& in, std::string file_name) : csv_(in, std::
 void GyroReader::init() { csv_.read_header({.required = {"t", "wx", "wy", "wz"}}); }
 
 bool GyroReader::next(GyroSample& out) {
-  if (!csv_.next()) {
-    if (rows_ == 0) no_data_rows(csv_);
-    return false;
-  }
-  const double t = csv_.number(0);
-  check_increasing(csv_, rows_, t, last_t_, last_line_);
-  out.t = t;
+  const std::optional<double> t = next_increasing_t(csv_, rows_, last_t_, last_line_, /*rows_required=*/true);
+  if (!t) return false;
+  out.t = *t;
   out.omega_G = Eigen::Vector3d(csv_.number(1), csv_.number(2), csv_.number(3));
-  last_t_ = t;
+  last_t_ = *t;
   last_line_ = csv_.line();
   ++rows_;
   return true;
@@ -292,20 +284,16 @@ void TruthReader::init() {
 }
 
 bool TruthReader::next(AttitudeSample& out) {
-  if (!csv_.next()) {
-    if (rows_ == 0) no_data_rows(csv_);
-    return false;
-  }
-  const double t = csv_.number(0);
-  check_increasing(csv_, rows_, t, last_t_, last_line_);
-  out.t = t;
+  const std::optional<double> t = next_increasing_t(csv_, rows_, last_t_, last_line_, /*rows_required=*/true);
+  if (!t) return false;
+  out.t = *t;
   out.q_I_B = read_quaternion(csv_, 1);
   if (bias_col_[0]) {
     out.bias = Eigen::Vector3d(csv_.number(*bias_col_[0]), csv_.number(*bias_col_[1]), csv_.number(*bias_col_[2]));
   } else {
     out.bias.reset();
   }
-  last_t_ = t;
+  last_t_ = *t;
   last_line_ = csv_.line();
   ++rows_;
   return true;

@@ -508,9 +508,9 @@ Synthetic write_synthetic(const fs::path& dir, std::size_t n, bool with_bias) {
     io::EstimateRow row;
     row.t = t;
     row.q_I_B = boxplus(q_true, -dtheta);
-    row.bias = Eigen::Vector3d(1.1e-5, -2e-5, 2.9e-5);
+    row.bias_B = Eigen::Vector3d(1.1e-5, -2e-5, 2.9e-5);
     row.sigma_att = Eigen::Vector3d(1e-5, 1e-5, 2e-5);
-    row.sigma_bias = Eigen::Vector3d(1e-6, 1e-6, 1e-6);
+    row.sigma_bias_B = Eigen::Vector3d(1e-6, 1e-6, 1e-6);
     est.write(row);
   }
   est.commit();

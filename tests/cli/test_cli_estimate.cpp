@@ -98,7 +98,7 @@ TEST_F(EstimateCli, MekfAndSmootherAreConsistentWithTruthAndTheSmootherIsMoreAcc
   const std::set<double> times = exposure_times(data);
   for (const char* name : {"mekf.csv", "rts.csv"}) {
     io::EstimateReader reader(tmp.path / name);
-    EXPECT_EQ(reader.extra_columns(), evaluation::kAttitudeCovarianceColumns);
+    EXPECT_EQ(reader.extra_columns(), io::kAttitudeCovarianceColumns);
     io::EstimateRow row;
     std::size_t n = 0;
     while (reader.next(row)) {
@@ -162,7 +162,7 @@ TEST_F(EstimateCli, BatchWindowsAndBiasSegmentsFromTheCommandLine) {
   io::EstimateRow row, prev;
   std::size_t rows = 0, changes = 0, off_grid = 0;
   while (reader.next(row)) {
-    if (rows > 0 && (row.t < 200.0 || prev.t > 400.0) && row.bias != prev.bias) {
+    if (rows > 0 && (row.t < 200.0 || prev.t > 400.0) && row.bias_B != prev.bias_B) {
       ++changes;
       if (std::floor(row.t / 10.0) == std::floor(prev.t / 10.0)) ++off_grid;
     }

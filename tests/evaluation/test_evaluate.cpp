@@ -54,9 +54,9 @@ TEST_F(EvaluateTest, StatisticsOfAConstructedError) {
       io::EstimateRow row;
       row.t = t;
       row.q_I_B = boxplus(q_true, Eigen::Vector3d(-dtheta));  // so that q_true ≈ q_est ⊞ δθ
-      row.bias = bias - Eigen::Vector3d(1e-6, 0, 0);
+      row.bias_B = bias - Eigen::Vector3d(1e-6, 0, 0);
       row.sigma_att = sigma;
-      row.sigma_bias = Eigen::Vector3d::Constant(1e-6);
+      row.sigma_bias_B = Eigen::Vector3d::Constant(1e-6);
       w.write(row);
     }
     w.commit();
@@ -91,12 +91,12 @@ TEST_F(EvaluateTest, FullCovarianceColumnsChangeTheNees) {
   // Correlated covariance: P = σ² [[1, ρ, 0], [ρ, 1, 0], [0, 0, 1]].
   const double s2 = 1e-10, rho = 0.5;
   {
-    io::EstimateWriter w(dir_ / "est.csv", kAttitudeCovarianceColumns);
+    io::EstimateWriter w(dir_ / "est.csv", {.cov_att_offdiag = true});
     io::EstimateRow row;
     row.t = 0.5;
     row.q_I_B = Exp(Eigen::Vector3d(-d));
     row.sigma_att = Eigen::Vector3d::Constant(std::sqrt(s2));
-    row.extra = {rho * s2, 0.0, 0.0};
+    row.cov_att_offdiag = Eigen::Vector3d(rho * s2, 0.0, 0.0);
     w.write(row);
     w.commit();
   }

@@ -31,8 +31,9 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
       hamilton::io::EstimateRow r;
       while (reader.next(r)) {
         if (!(std::abs(r.q_I_B.norm() - 1.0) <= 2 * hamilton::io::kQuaternionNormTolerance)) __builtin_trap();
-        if (r.q_I_B.w() < 0.0 || r.sigma_att.minCoeff() < 0.0 || r.sigma_bias.minCoeff() < 0.0) __builtin_trap();
-        if (r.extra.size() != reader.extra_columns().size()) __builtin_trap();
+        if (r.q_I_B.w() < 0.0 || r.sigma_att.minCoeff() < 0.0 || r.sigma_bias_B.minCoeff() < 0.0) __builtin_trap();
+        if (r.cov_att_offdiag.has_value() != reader.has_cov_att_offdiag()) __builtin_trap();
+        if (r.cov_att_offdiag && !r.cov_att_offdiag->allFinite()) __builtin_trap();
       }
     } catch (const hamilton::InputError&) {
     }

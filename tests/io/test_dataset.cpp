@@ -1,7 +1,7 @@
 // hamilton-dataset/1: the strict CSV dialect, dataset.json, the streaming readers and the atomic
-// writers. Round trips are checked bit for bit; every bad input of DATASET-FORMAT.md is checked for
-// its exact "FILE:LINE: " prefix and for a message that names the problem; number parsing is
-// checked against the C library's strtod (an independent implementation).
+// writers. Round trips are checked bit for bit; every bad input of docs/dataset-format.md is
+// checked for its exact "FILE:LINE: " prefix and for a message that names the problem; number
+// parsing is checked against the C library's strtod (an independent implementation).
 #include <hamilton/io/atomic_file.hpp>
 #include <hamilton/io/csv.hpp>
 #include <hamilton/io/dataset.hpp>
@@ -645,7 +645,7 @@ TEST(Truth, BadInput) {
 // Estimate output
 // =================================================================================================
 
-TEST(Estimates, RoundTripCanonicalSignAndExtraColumns) {
+TEST(Estimates, RoundTripCanonicalSignAndCovarianceColumns) {
   TempDir dir;
   Rng rng(3);
   std::vector<EstimateRow> rows;
@@ -653,25 +653,26 @@ TEST(Estimates, RoundTripCanonicalSignAndExtraColumns) {
     EstimateRow r;
     r.t = 0.25 * i;
     r.q_I_B = rng.rotation();
-    r.bias = rng.gaussian(1e-5);
+    r.bias_B = rng.gaussian(1e-5);
     r.sigma_att = rng.gaussian(1e-5).cwiseAbs();
-    r.sigma_bias = rng.gaussian(1e-7).cwiseAbs();
-    r.extra = {rng.uniform(0, 10), static_cast<double>(i % 7)};
+    r.sigma_bias_B = rng.gaussian(1e-7).cwiseAbs();
+    r.cov_att_offdiag = rng.gaussian(1e-11);
     rows.push_back(r);
   }
   rows[0].q_I_B = Quaternion::from_xyzw(0.0, 0.0, 1.0, -0.0);  // w = -0.0 must come out as +0.0
   rows[1].q_I_B = Quaternion::from_xyzw(0.6, 0.0, 0.0, -0.8);
   {
-    EstimateWriter w(dir / "est.csv", {"nis", "stars"});
+    EstimateWriter w(dir / "est.csv", {.cov_att_offdiag = true});
     for (const auto& r : rows) w.write(r);
     w.commit();
   }
   const std::string text = read_text(dir / "est.csv");
   EXPECT_EQ(text.substr(0, text.find('\n')),
             "t,qx,qy,qz,qw,bias_x,bias_y,bias_z,sigma_att_x,sigma_att_y,sigma_att_z,sigma_bias_x,sigma_bias_y,"
-            "sigma_bias_z,nis,stars");
+            "sigma_bias_z,cov_att_xy,cov_att_xz,cov_att_yz");
   EstimateReader reader(dir / "est.csv");
-  EXPECT_EQ(reader.extra_columns(), (std::vector<std::string>{"nis", "stars"}));
+  EXPECT_EQ(reader.extra_columns(), kAttitudeCovarianceColumns);
+  EXPECT_TRUE(reader.has_cov_att_offdiag());
   EstimateRow got;
   std::size_t n = 0;
   while (reader.next(got)) {
@@ -683,13 +684,12 @@ TEST(Estimates, RoundTripCanonicalSignAndExtraColumns) {
     EXPECT_FALSE(std::signbit(got.q_I_B.w()));
     EXPECT_TRUE(testing::SameRotation(got.q_I_B, want.q_I_B, 1e-15));
     for (int c = 0; c < 3; ++c) {
-      ASSERT_EQ(bits(got.bias[c]), bits(want.bias[c]));
+      ASSERT_EQ(bits(got.bias_B[c]), bits(want.bias_B[c]));
       ASSERT_EQ(bits(got.sigma_att[c]), bits(want.sigma_att[c]));
-      ASSERT_EQ(bits(got.sigma_bias[c]), bits(want.sigma_bias[c]));
+      ASSERT_EQ(bits(got.sigma_bias_B[c]), bits(want.sigma_bias_B[c]));
+      ASSERT_TRUE(got.cov_att_offdiag.has_value());
+      ASSERT_EQ(bits((*got.cov_att_offdiag)[c]), bits((*want.cov_att_offdiag)[c]));
     }
-    ASSERT_EQ(got.extra.size(), 2u);
-    ASSERT_EQ(bits(got.extra[0]), bits(want.extra[0]));
-    ASSERT_EQ(bits(got.extra[1]), bits(want.extra[1]));
     ++n;
   }
   EXPECT_EQ(n, rows.size());
@@ -700,7 +700,14 @@ TEST(Estimates, BadInput) {
       "t,qx,qy,qz,qw,bias_x,bias_y,bias_z,sigma_att_x,sigma_att_y,sigma_att_z,sigma_bias_x,sigma_bias_y,sigma_bias_z";
   const std::string ok = "0,0,0,0,1,0,0,0,1,1,1,1,1,1\n";
   EXPECT_TRUE(read_estimates(h + "\n").empty());  // a header alone is a valid (empty) estimate file
-  EXPECT_EQ(read_estimates(h + ",extra\n0,0,0,0,1,0,0,0,1,1,1,1,1,1,7\n")[0].extra, std::vector<double>{7.0});
+  // Further columns are accepted (and must be numbers); the covariance needs all three of its columns,
+  // in any order.
+  EXPECT_FALSE(read_estimates(h + ",extra\n0,0,0,0,1,0,0,0,1,1,1,1,1,1,7\n")[0].cov_att_offdiag.has_value());
+  EXPECT_FALSE(
+      read_estimates(h + ",cov_att_xy,cov_att_xz\n0,0,0,0,1,0,0,0,1,1,1,1,1,1,7,8\n")[0].cov_att_offdiag.has_value());
+  EXPECT_EQ(read_estimates(h + ",cov_att_yz,extra,cov_att_xy,cov_att_xz\n0,0,0,0,1,0,0,0,1,1,1,1,1,1,3,0,1,2\n")[0]
+                .cov_att_offdiag,
+            Eigen::Vector3d(1, 2, 3));
   EXPECT_TRUE(FailsWith([&] { read_estimates(h + "\n0,0,0,0,-1,0,0,0,1,1,1,1,1,1\n"); }, "est.csv:2: ",
                         "column 'qw': qw must be >= 0"));
   EXPECT_TRUE(FailsWith([&] { read_estimates(h + "\n0,0,0,0,1,0,0,0,1,-1,1,1,1,1\n"); }, "est.csv:2: ",
@@ -718,8 +725,14 @@ TEST(Estimates, BadInput) {
   EstimateRow r;
   r.sigma_att.x() = -1.0;
   EXPECT_THROW(w.write(r), std::invalid_argument);
-  EXPECT_THROW(EstimateWriter(dir / "e2.csv", {"qw"}), std::invalid_argument);
-  EXPECT_THROW(EstimateWriter(dir / "e3.csv", {"a", "a"}), std::invalid_argument);
+  r.sigma_att.x() = 1.0;
+  r.cov_att_offdiag = Eigen::Vector3d::Zero();  // the file has no covariance columns
+  EXPECT_THROW(w.write(r), std::invalid_argument);
+  EstimateWriter with_cov(dir / "e2.csv", {.cov_att_offdiag = true});
+  r.cov_att_offdiag.reset();  // the file has covariance columns
+  EXPECT_THROW(with_cov.write(r), std::invalid_argument);
+  r.cov_att_offdiag = Eigen::Vector3d(0.0, std::numeric_limits<double>::quiet_NaN(), 0.0);
+  EXPECT_THROW(with_cov.write(r), std::invalid_argument);
 }
 
 // =================================================================================================

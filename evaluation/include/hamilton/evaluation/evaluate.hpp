@@ -5,7 +5,8 @@
 //   δb = b_true − b_est [rad/s].
 // The truth is interpolated to the estimate time by slerp between the bracketing truth samples
 // (exact at coinciding times). NEES uses the full 3×3 attitude covariance when the estimate file
-// carries the optional columns cov_att_xy, cov_att_xz, cov_att_yz [rad²], otherwise the diagonal.
+// carries the optional columns cov_att_xy, cov_att_xz, cov_att_yz [rad²] (io::EstimateRow::
+// cov_att_offdiag), otherwise the diagonal.
 #pragma once
 
 #include <hamilton/core/quaternion.hpp>
@@ -21,9 +22,6 @@
 #include <vector>
 
 namespace hamilton::evaluation {
-
-/// The optional estimate-file columns carrying the off-diagonal attitude covariance [rad²].
-inline const std::vector<std::string> kAttitudeCovarianceColumns = {"cov_att_xy", "cov_att_xz", "cov_att_yz"};
 
 /// One compared sample.
 struct EvaluationPoint {

@@ -267,49 +267,68 @@ void write_dataset(const std::filesystem::path& dir, const Dataset& dataset);
 // ---------------------------------------------------------------------------------------------
 // Estimate output: one row per estimated epoch.
 // Header `t,qx,qy,qz,qw,bias_x,bias_y,bias_z,sigma_att_x,sigma_att_y,sigma_att_z,sigma_bias_x,
-// sigma_bias_y,sigma_bias_z`, then any further uniquely named numeric columns.
+// sigma_bias_y,sigma_bias_z`, optionally followed by `cov_att_xy,cov_att_xz,cov_att_yz`, then
+// (reading only) any further uniquely named numeric columns.
 // ---------------------------------------------------------------------------------------------
 
 /// The 14 columns every estimate file starts with.
 extern const std::vector<std::string> kEstimateColumns;
+/// The optional columns of the off-diagonal attitude covariance [rad²], in the order written.
+extern const std::vector<std::string> kAttitudeCovarianceColumns;
 
-/// One row of an estimate file.
+/// One row of an estimate file. Frames: bias_B and sigma_bias_B are body-frame components (the
+/// frame in which the estimators estimate the gyro bias); sigma_att and cov_att_offdiag describe
+/// the attitude error δθ of q_true = q_est ⊗ Exp(δθ), which is a body-frame vector by definition
+/// (docs/conventions.md), so they carry no suffix.
 struct EstimateRow {
   double t = 0.0;                                           ///< [s] since the dataset epoch
   Quaternion q_I_B = Quaternion::identity();                ///< estimated attitude; file has qw ≥ 0
-  Eigen::Vector3d bias = Eigen::Vector3d::Zero();           ///< estimated gyro bias [rad/s]
-  Eigen::Vector3d sigma_att = Eigen::Vector3d::Zero();      ///< 1σ of δθ, body frame [rad]
-  Eigen::Vector3d sigma_bias = Eigen::Vector3d::Zero();     ///< 1σ of the bias [rad/s]
-  std::vector<double> extra;                                ///< values of the further columns
+  Eigen::Vector3d bias_B = Eigen::Vector3d::Zero();         ///< estimated gyro bias [rad/s]
+  Eigen::Vector3d sigma_att = Eigen::Vector3d::Zero();      ///< 1σ of δθ per axis [rad]
+  Eigen::Vector3d sigma_bias_B = Eigen::Vector3d::Zero();   ///< 1σ of the bias per axis [rad/s]
+  /// Off-diagonal elements (xy, xz, yz) of the 3×3 covariance of δθ [rad²], whose diagonal is
+  /// sigma_att²: the columns cov_att_xy, cov_att_xz, cov_att_yz. Absent when the file has no
+  /// such columns (the covariance is then known only as diagonal).
+  std::optional<Eigen::Vector3d> cov_att_offdiag;
 };
 
-/// Writes an estimate file. `extra_columns` are the names of further columns (unique, valid text
-/// fields, none of kEstimateColumns); every row carries that many `extra` values. Requires t
-/// strictly increasing, finite values, |‖q‖ − 1| ≤ kQuaternionNormTolerance, sigmas ≥ 0. The
-/// quaternion is written with qw ≥ 0 (negated when w < 0 or w is −0.0: the same rotation). A file
-/// with no rows is valid.
+/// Which optional columns an EstimateWriter emits.
+struct EstimateColumns {
+  bool cov_att_offdiag = false;  ///< kAttitudeCovarianceColumns; then every row must carry them
+};
+
+/// Writes an estimate file: kEstimateColumns, then kAttitudeCovarianceColumns when
+/// `columns.cov_att_offdiag`. Requires t strictly increasing, finite values,
+/// |‖q‖ − 1| ≤ kQuaternionNormTolerance, sigmas ≥ 0, and cov_att_offdiag present in a row exactly
+/// when the file has its columns. The quaternion is written with qw ≥ 0 (negated when w < 0 or w
+/// is −0.0: the same rotation). A file with no rows is valid.
 class EstimateWriter {
  public:
-  explicit EstimateWriter(const std::filesystem::path& file, std::vector<std::string> extra_columns = {});
+  explicit EstimateWriter(const std::filesystem::path& file, EstimateColumns columns = {});
   void write(const EstimateRow& row);
   void commit();
 
  private:
   AtomicFile file_;
-  std::size_t extra_count_;
+  EstimateColumns columns_;
   std::string buf_;
   std::size_t rows_ = 0;
   double last_t_ = 0.0;
 };
 
 /// Reads an estimate file with the same checks as EstimateWriter (and qw ≥ 0; −0.0 accepted).
-/// Any further column is read as a number. A header without rows is valid.
+/// Every column after the 14 standard ones is read as a number. EstimateRow::cov_att_offdiag is
+/// set when all three kAttitudeCovarianceColumns are present (in any order, anywhere after the
+/// standard columns); other further columns are checked but not returned. A header without rows
+/// is valid.
 class EstimateReader {
  public:
   explicit EstimateReader(const std::filesystem::path& file);
   EstimateReader(std::istream& in, std::string file_name);
   /// Names of the columns after the 14 standard ones, in file order.
   const std::vector<std::string>& extra_columns() const { return extra_columns_; }
+  /// Whether the rows carry cov_att_offdiag (the file has all three covariance columns).
+  bool has_cov_att_offdiag() const { return cov_col_[0].has_value(); }
   bool next(EstimateRow& out);
   std::size_t line() const { return csv_.line(); }
 
@@ -317,6 +336,7 @@ class EstimateReader {
   void init();
   csv::Reader csv_;
   std::vector<std::string> extra_columns_;
+  std::optional<std::size_t> cov_col_[3];  // all set or none
   std::size_t rows_ = 0;
   double last_t_ = 0.0;
   std::size_t last_line_ = 0;
