@@ -72,8 +72,8 @@ Quaternion random_rotation(std::mt19937_64& gen) {
 }
 
 bool holds_attitude(const sim::Scenario& s) {
-  return s.attitude.kind == sim::MotionKind::kInertial || s.attitude.kind == sim::MotionKind::kSpin ||
-         s.attitude.kind == sim::MotionKind::kSlews || s.attitude.kind == sim::MotionKind::kTumble;
+  return s.attitude.kind == sim::MotionKind::inertial || s.attitude.kind == sim::MotionKind::spin ||
+         s.attitude.kind == sim::MotionKind::slews || s.attitude.kind == sim::MotionKind::tumble;
 }
 
 // Second-half convergence test on the compared samples: every sample of the second half of the

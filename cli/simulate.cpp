@@ -72,9 +72,9 @@ int run_simulate(const SimulateOptions& o) {
   for (const StarExposure& e : data.exposures) stars += e.stars.size();
   std::size_t sun = 0, earth = 0, empty = 0;
   for (const sim::ExposureRecord& r : data.schedule) {
-    sun += r.status == sim::ExposureStatus::kSunExcluded;
-    earth += r.status == sim::ExposureStatus::kEarthExcluded;
-    empty += r.status == sim::ExposureStatus::kNoStars;
+    sun += r.status == sim::ExposureStatus::sun_excluded;
+    earth += r.status == sim::ExposureStatus::earth_excluded;
+    empty += r.status == sim::ExposureStatus::no_stars;
   }
   fmt::print("scenario   {} ({:g} s, seed {})\n", scenario->name, scenario->duration, o.seed);
   fmt::print("gyro       {} samples at {:g} Hz\n", data.gyro.size(), scenario->gyro.rate_hz);

@@ -17,21 +17,21 @@
 namespace hamilton::io::csv {
 
 NumberError parse_number(std::string_view text, double& value) {
-  if (text.empty()) return NumberError::kEmpty;
+  if (text.empty()) return NumberError::empty;
   const char* first = text.data();
   const char* last = first + text.size();
   const auto [ptr, ec] = fast_float::from_chars(first, last, value, fast_float::chars_format::general);
-  if (ec == std::errc::result_out_of_range) return NumberError::kOutOfRange;
-  if (ec != std::errc() || ptr != last) return NumberError::kSyntax;
+  if (ec == std::errc::result_out_of_range) return NumberError::out_of_range;
+  if (ec != std::errc() || ptr != last) return NumberError::syntax;
   // fast_float accepts "nan", "inf" and "infinity"; and, depending on its version, returns an
   // infinity without an error code for decimal overflow such as "1e400". Tell the two apart so
   // the message says what the user wrote.
-  if (std::isnan(value)) return NumberError::kNonFinite;
+  if (std::isnan(value)) return NumberError::non_finite;
   if (std::isinf(value)) {
     const char c = text.front() == '-' ? (text.size() > 1 ? text[1] : '\0') : text.front();
-    return (c == 'i' || c == 'I') ? NumberError::kNonFinite : NumberError::kOutOfRange;
+    return (c == 'i' || c == 'I') ? NumberError::non_finite : NumberError::out_of_range;
   }
-  return NumberError::kNone;
+  return NumberError::none;
 }
 
 std::optional<std::string> text_field_problem(std::string_view text, bool allow_empty) {
@@ -155,7 +155,7 @@ void Reader::read_header(const HeaderSpec& spec) {
   }
 
   double probe = 0.0;
-  if (parse_number(columns_.front(), probe) == NumberError::kNone) {
+  if (parse_number(columns_.front(), probe) == NumberError::none) {
     fail("missing header: line 1 starts with a number (" + expected + ")");
   }
   for (std::size_t i = 0; i < columns_.size(); ++i) {
@@ -239,15 +239,15 @@ double Reader::number(std::size_t i) const {
   const std::string_view text = field(i);
   double value = 0.0;
   switch (parse_number(text, value)) {
-    case NumberError::kNone:
+    case NumberError::none:
       return value;
-    case NumberError::kEmpty:
+    case NumberError::empty:
       fail(i, "empty field");
-    case NumberError::kNonFinite:
+    case NumberError::non_finite:
       fail(i, "NaN/Inf is not allowed: " + internal::quote(text));
-    case NumberError::kOutOfRange:
+    case NumberError::out_of_range:
       fail(i, "number out of the range of a double: " + internal::quote(text));
-    case NumberError::kSyntax:
+    case NumberError::syntax:
       break;
   }
   if (text.front() == ' ' || text.back() == ' ' || text.front() == '\t' || text.back() == '\t') {

@@ -130,7 +130,7 @@ TruthTrajectory::TruthTrajectory(const Scenario& s) {
   duration_ = s.duration;
   mean_motion_ = orbit_mean_motion(s.orbit);
 
-  if (kind_ == MotionKind::kNadir) {
+  if (kind_ == MotionKind::nadir) {
     // Columns of R_I_B are the body axes in I: z to the Earth's centre, y against the orbit normal.
     const OrbitState o = orbit_state(s.orbit, 0.0);
     const Eigen::Vector3d z = -o.r_I.normalized();
@@ -141,7 +141,7 @@ TruthTrajectory::TruthTrajectory(const Scenario& s) {
     R_I_B.col(2) = z;
     q_nadir0_ = from_rotation_matrix(R_I_B);
   }
-  if (kind_ == MotionKind::kSlews) {
+  if (kind_ == MotionKind::slews) {
     Quaternion q = profile_.q0_I_B;
     Eigen::Vector3d alpha = Eigen::Vector3d::Zero();
     for (const Slew& w : profile_.slews) {
@@ -152,7 +152,7 @@ TruthTrajectory::TruthTrajectory(const Scenario& s) {
       alpha += phi;
     }
   }
-  if (kind_ == MotionKind::kTumble) {
+  if (kind_ == MotionKind::tumble) {
     inertia_inv_ = profile_.inertia.inverse();
     node_rate_hz_ = s.gyro.rate_hz;
     const std::size_t n = last_sample_index(s.duration, s.gyro.rate_hz);
@@ -178,20 +178,20 @@ TruthState TruthTrajectory::at(double t) const {
   }
   TruthState s;
   switch (kind_) {
-    case MotionKind::kInertial:
+    case MotionKind::inertial:
       s.q_I_B = profile_.q0_I_B;
       break;
-    case MotionKind::kSpin:
+    case MotionKind::spin:
       s.q_I_B = propagate(profile_.q0_I_B, profile_.omega_B, t);
       s.omega_B = profile_.omega_B;
       s.alpha_B = profile_.omega_B * t;
       break;
-    case MotionKind::kNadir:
+    case MotionKind::nadir:
       s.omega_B = Eigen::Vector3d(0.0, -mean_motion_, 0.0);
       s.q_I_B = propagate(q_nadir0_, s.omega_B, t);
       s.alpha_B = s.omega_B * t;
       break;
-    case MotionKind::kSlews: {
+    case MotionKind::slews: {
       s.q_I_B = profile_.q0_I_B;
       for (std::size_t i = 0; i < profile_.slews.size(); ++i) {
         const Slew& w = profile_.slews[i];
@@ -204,7 +204,7 @@ TruthState TruthTrajectory::at(double t) const {
       }
       break;
     }
-    case MotionKind::kTumble: {
+    case MotionKind::tumble: {
       auto k = static_cast<std::size_t>(std::floor(t * node_rate_hz_));
       k = std::min(k, nodes_.size() - 1);
       while (k > 0 && static_cast<double>(k) / node_rate_hz_ > t) --k;
@@ -389,9 +389,9 @@ SimulatedDataset simulate(const Scenario& sc, const sky::Catalog& catalog, std::
     rec.earth_limb_angle = angle_between(boresight_I, earth_I) - earth_radius_angle;
 
     if (tr.sun_exclusion > 0.0 && rec.sun_angle < tr.sun_exclusion) {
-      rec.status = ExposureStatus::kSunExcluded;
+      rec.status = ExposureStatus::sun_excluded;
     } else if (rec.earth_limb_angle < tr.earth_exclusion || rec.earth_limb_angle < 0.0) {
-      rec.status = ExposureStatus::kEarthExcluded;
+      rec.status = ExposureStatus::earth_excluded;
     } else {
       sky::ConeQuery query;
       query.center_I = boresight_I;
@@ -432,7 +432,7 @@ SimulatedDataset simulate(const Scenario& sc, const sky::Catalog& catalog, std::
       }
       rec.stars = exposure.stars.size();
       if (exposure.stars.empty()) {
-        rec.status = ExposureStatus::kNoStars;
+        rec.status = ExposureStatus::no_stars;
       } else {
         out.exposures.push_back(std::move(exposure));
       }
@@ -450,13 +450,13 @@ namespace {
 
 const char* reason_name(ExposureStatus s) {
   switch (s) {
-    case ExposureStatus::kSunExcluded:
+    case ExposureStatus::sun_excluded:
       return "sun";
-    case ExposureStatus::kEarthExcluded:
+    case ExposureStatus::earth_excluded:
       return "earth";
-    case ExposureStatus::kNoStars:
+    case ExposureStatus::no_stars:
       return "no_stars";
-    case ExposureStatus::kOk:
+    case ExposureStatus::ok:
       break;
   }
   return "ok";
@@ -487,7 +487,7 @@ void write_simulation(const std::filesystem::path& dir, const Scenario& scenario
   {
     std::string buf = "t,tracker,reason,sun_angle,earth_limb_angle\n";
     for (const ExposureRecord& r : data.schedule) {
-      if (r.status == ExposureStatus::kOk) continue;
+      if (r.status == ExposureStatus::ok) continue;
       io::csv::append_number(buf, r.t);
       buf += ',' + trackers.at(r.tracker).id + ',' + reason_name(r.status) + ',';
       io::csv::append_number(buf, r.sun_angle);
@@ -514,10 +514,10 @@ void write_simulation(const std::filesystem::path& dir, const Scenario& scenario
         if (r.tracker != i) continue;
         ++scheduled;
         nstars += r.stars;
-        ok += r.status == ExposureStatus::kOk;
-        sun += r.status == ExposureStatus::kSunExcluded;
-        earth += r.status == ExposureStatus::kEarthExcluded;
-        none += r.status == ExposureStatus::kNoStars;
+        ok += r.status == ExposureStatus::ok;
+        sun += r.status == ExposureStatus::sun_excluded;
+        earth += r.status == ExposureStatus::earth_excluded;
+        none += r.status == ExposureStatus::no_stars;
       }
       for (const FalseStar& f : data.false_stars) nfalse += data.exposures[f.exposure].tracker == i;
       per.push_back({{"id", trackers[i].id},

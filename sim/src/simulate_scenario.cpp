@@ -73,10 +73,10 @@ void validate_scenario(const Scenario& s) {
   const AttitudeProfile& a = s.attitude;
   check_unit_quaternion(a.q0_I_B, "attitude.q_I_B");
   if (!finite(a.omega_B)) invalid("attitude.omega_B", "must be finite");
-  if (a.kind == MotionKind::kTumble) {
+  if (a.kind == MotionKind::tumble) {
     if (const auto p = inertia_problem(a.inertia)) invalid("attitude.inertia", *p);
   }
-  if (a.kind == MotionKind::kSlews) {
+  if (a.kind == MotionKind::slews) {
     double end = 0.0;
     for (std::size_t i = 0; i < a.slews.size(); ++i) {
       const Slew& w = a.slews[i];
@@ -185,7 +185,7 @@ Scenario make_default() {
   // Dawn–dusk orbit at the March equinox: the Sun is near the orbit normal (−y_B), so the two
   // zenith-side trackers never see it; 10 minutes at 10 Hz gyro, 2 × 1 Hz trackers.
   s.orbit = sso_500km(90.0);
-  s.attitude.kind = MotionKind::kNadir;
+  s.attitude.kind = MotionKind::nadir;
   s.gyro = standard_gyro(10.0);
   s.trackers.push_back(standard_tracker("st1", zenith_tilted_toward_y(30.0 * kDeg), 1.0));
   TrackerSimulation st2 = standard_tracker("st2", zenith_tilted_toward_x(-30.0 * kDeg), 1.0);
@@ -199,7 +199,7 @@ Scenario make_inertial_hold() {
   s.name = "inertial-hold";
   s.duration = 1800.0;
   s.orbit = sso_500km(0.0);
-  s.attitude.kind = MotionKind::kInertial;
+  s.attitude.kind = MotionKind::inertial;
   s.attitude.q0_I_B = from_axis_angle(Eigen::Vector3d(1.0, 2.0, 3.0), 1.0);
   s.gyro = standard_gyro(10.0);
   s.trackers.push_back(standard_tracker("st1", Quaternion::identity(), 1.0));
@@ -211,7 +211,7 @@ Scenario make_spin() {
   s.name = "spin";
   s.duration = 600.0;
   s.orbit = sso_500km(90.0);
-  s.attitude.kind = MotionKind::kSpin;
+  s.attitude.kind = MotionKind::spin;
   s.attitude.q0_I_B = from_axis_angle(Eigen::Vector3d(0.0, 1.0, 0.0), 0.3);
   s.attitude.omega_B = Eigen::Vector3d(0.2, -0.1, 0.5) * kDeg;  // ≈ 0.55 deg/s
   s.gyro = standard_gyro(20.0);
@@ -226,7 +226,7 @@ Scenario make_nadir_leo() {
   // Noon–midnight orbit: the Sun lies near the orbit plane, so st1 (close to the plane) sweeps
   // through it once per orbit and loses it for a while; st2 stays clear. Some false stars.
   s.orbit = sso_500km(0.0);
-  s.attitude.kind = MotionKind::kNadir;
+  s.attitude.kind = MotionKind::nadir;
   s.gyro = standard_gyro(10.0);
   TrackerSimulation st1 = standard_tracker("st1", zenith_tilted_toward_x(20.0 * kDeg), 1.0);
   st1.false_star_fraction = 0.02;
@@ -242,7 +242,7 @@ Scenario make_slew() {
   s.name = "slew";
   s.duration = 600.0;
   s.orbit = sso_500km(90.0);
-  s.attitude.kind = MotionKind::kSlews;
+  s.attitude.kind = MotionKind::slews;
   s.attitude.q0_I_B = from_axis_angle(Eigen::Vector3d(0.0, 0.0, 1.0), 0.7);
   s.attitude.slews = {
       Slew{60.0, 60.0, Eigen::Vector3d::UnitZ(), 30.0 * kDeg},
@@ -259,7 +259,7 @@ Scenario make_tumble() {
   s.name = "tumble";
   s.duration = 600.0;
   s.orbit = sso_500km(90.0);
-  s.attitude.kind = MotionKind::kTumble;
+  s.attitude.kind = MotionKind::tumble;
   s.attitude.q0_I_B = from_axis_angle(Eigen::Vector3d(1.0, -1.0, 0.5), 0.4);
   s.attitude.omega_B = Eigen::Vector3d(1.0, 0.3, 1.5) * kDeg;
   s.attitude.inertia = Eigen::Vector3d(10.0, 15.0, 20.0).asDiagonal();
@@ -288,7 +288,7 @@ Scenario make_full_day() {
   s.name = "full-day";
   s.duration = 86400.0;
   s.orbit = sso_500km(90.0);
-  s.attitude.kind = MotionKind::kNadir;
+  s.attitude.kind = MotionKind::nadir;
   s.gyro = standard_gyro(10.0);
   TrackerSimulation st1 = standard_tracker("st1", zenith_tilted_toward_y(30.0 * kDeg), 1.0);
   st1.max_stars = 5;
@@ -461,19 +461,19 @@ Scenario read_document(const Reader& r, const Node& doc) {
     const std::string t = r.string(type);
     AttitudeProfile& p = s.attitude;
     if (t == "inertial") {
-      p.kind = MotionKind::kInertial;
+      p.kind = MotionKind::inertial;
       r.only(*a, {"type", "q_I_B"});
     } else if (t == "spin") {
-      p.kind = MotionKind::kSpin;
+      p.kind = MotionKind::spin;
       r.only(*a, {"type", "q_I_B", "omega_B"});
     } else if (t == "nadir") {
-      p.kind = MotionKind::kNadir;
+      p.kind = MotionKind::nadir;
       r.only(*a, {"type"});
     } else if (t == "slews") {
-      p.kind = MotionKind::kSlews;
+      p.kind = MotionKind::slews;
       r.only(*a, {"type", "q_I_B", "slews"});
     } else if (t == "tumble") {
-      p.kind = MotionKind::kTumble;
+      p.kind = MotionKind::tumble;
       r.only(*a, {"type", "q_I_B", "omega_B", "inertia"});
     } else {
       r.fail(type, fmt::format("unknown attitude type {} (inertial, spin, nadir, slews, tumble)", internal::quote(t)));
@@ -487,11 +487,11 @@ Scenario read_document(const Reader& r, const Node& doc) {
         p.inertia = r.matrix3(*n);
       }
       if (const auto problem = inertia_problem(p.inertia)) r.fail(*n, *problem);
-    } else if (p.kind == MotionKind::kTumble) {
+    } else if (p.kind == MotionKind::tumble) {
       r.fail(*a, "missing key 'inertia' (3 principal moments or a 3x3 matrix)");
     }
-    if (p.kind == MotionKind::kSpin && !r.find(*a, "omega_B")) r.fail(*a, "missing key 'omega_B'");
-    if (p.kind == MotionKind::kTumble && !r.find(*a, "omega_B")) r.fail(*a, "missing key 'omega_B'");
+    if (p.kind == MotionKind::spin && !r.find(*a, "omega_B")) r.fail(*a, "missing key 'omega_B'");
+    if (p.kind == MotionKind::tumble && !r.find(*a, "omega_B")) r.fail(*a, "missing key 'omega_B'");
     if (const auto list = r.find(*a, "slews")) {
       if (!list->v->is_array()) r.fail(*list, "expected an array");
       double end = 0.0;
@@ -624,19 +624,19 @@ std::string format_scenario(const Scenario& s) {
   ojson a;
   const AttitudeProfile& p = s.attitude;
   switch (p.kind) {
-    case MotionKind::kInertial:
+    case MotionKind::inertial:
       a["type"] = "inertial";
       a["q_I_B"] = quat_json(p.q0_I_B);
       break;
-    case MotionKind::kSpin:
+    case MotionKind::spin:
       a["type"] = "spin";
       a["q_I_B"] = quat_json(p.q0_I_B);
       a["omega_B"] = vec_json(p.omega_B);
       break;
-    case MotionKind::kNadir:
+    case MotionKind::nadir:
       a["type"] = "nadir";
       break;
-    case MotionKind::kSlews: {
+    case MotionKind::slews: {
       a["type"] = "slews";
       a["q_I_B"] = quat_json(p.q0_I_B);
       ojson list = ojson::array();
@@ -646,7 +646,7 @@ std::string format_scenario(const Scenario& s) {
       a["slews"] = list;
       break;
     }
-    case MotionKind::kTumble:
+    case MotionKind::tumble:
       a["type"] = "tumble";
       a["q_I_B"] = quat_json(p.q0_I_B);
       a["omega_B"] = vec_json(p.omega_B);

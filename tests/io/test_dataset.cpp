@@ -166,22 +166,22 @@ TEST(CsvNumber, AcceptsTheDialectsSyntaxAndAgreesWithStrtod) {
   for (const char* text : {"0", "1", "-0.25", "1.5e-7", "1E+3", "123456789012345678901234567890", "5e-324",
                            "1.7976931348623157e308", "2.2250738585072014e-308", "0.1", ".5", "5.", "-0"}) {
     double v = 42.0;
-    ASSERT_EQ(csv::parse_number(text, v), csv::NumberError::kNone) << text;
+    ASSERT_EQ(csv::parse_number(text, v), csv::NumberError::none) << text;
     EXPECT_EQ(bits(v), bits(std::strtod(text, nullptr))) << text;
   }
   double v = 0.0;
-  ASSERT_EQ(csv::parse_number("-0", v), csv::NumberError::kNone);
+  ASSERT_EQ(csv::parse_number("-0", v), csv::NumberError::none);
   EXPECT_TRUE(std::signbit(v));
 }
 
 TEST(CsvNumber, RejectsEverythingElse) {
   using E = csv::NumberError;
   const std::pair<const char*, E> cases[] = {
-      {"", E::kEmpty},          {" 1", E::kSyntax},       {"1 ", E::kSyntax},          {"+1", E::kSyntax},
-      {"0x10", E::kSyntax},     {"1e", E::kSyntax},       {"1.2.3", E::kSyntax},       {"--1", E::kSyntax},
-      {"1,5", E::kSyntax},      {"abc", E::kSyntax},      {"1d", E::kSyntax},          {"nan", E::kNonFinite},
-      {"NaN", E::kNonFinite},   {"inf", E::kNonFinite},   {"-inf", E::kNonFinite},     {"Infinity", E::kNonFinite},
-      {"1e400", E::kOutOfRange}, {"-1e400", E::kOutOfRange}};
+      {"", E::empty},          {" 1", E::syntax},       {"1 ", E::syntax},          {"+1", E::syntax},
+      {"0x10", E::syntax},     {"1e", E::syntax},       {"1.2.3", E::syntax},       {"--1", E::syntax},
+      {"1,5", E::syntax},      {"abc", E::syntax},      {"1d", E::syntax},          {"nan", E::non_finite},
+      {"NaN", E::non_finite},   {"inf", E::non_finite},   {"-inf", E::non_finite},     {"Infinity", E::non_finite},
+      {"1e400", E::out_of_range}, {"-1e400", E::out_of_range}};
   for (const auto& [text, expected] : cases) {
     double v = 0.0;
     EXPECT_EQ(csv::parse_number(text, v), expected) << "'" << text << "'";
@@ -197,7 +197,7 @@ TEST(CsvNumber, WrittenFormRoundTripsBitForBit) {
     std::string text;
     csv::append_number(text, x);
     double y = 0.0;
-    ASSERT_EQ(csv::parse_number(text, y), csv::NumberError::kNone) << text;
+    ASSERT_EQ(csv::parse_number(text, y), csv::NumberError::none) << text;
     ASSERT_EQ(bits(x), bits(y)) << text;
     ASSERT_EQ(bits(x), bits(std::strtod(text.c_str(), nullptr))) << text;
     // Shortest round trip never needs more than 17 significant digits.

@@ -195,7 +195,7 @@ TEST(SimulateScenario, BuiltinsAreValidAndRoundTripThroughJson) {
     }
     // Default: a short nadir case with two trackers (what `hamilton demo` runs).
     if (name == "default") {
-      EXPECT_EQ(s.attitude.kind, MotionKind::kNadir);
+      EXPECT_EQ(s.attitude.kind, MotionKind::nadir);
       EXPECT_GE(s.duration, 600.0);
       EXPECT_LE(s.duration, 1800.0);
       EXPECT_EQ(s.trackers.size(), 2u);
@@ -221,7 +221,7 @@ TEST(SimulateScenario, ParsesAFullDocument) {
 })";
   const Scenario s = parse_scenario(text, "custom.json");
   EXPECT_EQ(s.name, "custom");
-  EXPECT_EQ(s.attitude.kind, MotionKind::kSlews);
+  EXPECT_EQ(s.attitude.kind, MotionKind::slews);
   ASSERT_EQ(s.attitude.slews.size(), 1u);
   EXPECT_EQ(s.attitude.slews[0].axis_B, Eigen::Vector3d::UnitZ());
   EXPECT_DOUBLE_EQ(s.attitude.slews[0].angle, 45 * kDeg);
@@ -379,7 +379,7 @@ TEST(SimulateTruth, SlewsReachTheirTargetsAtRestWithContinuousRates) {
 //   q_I_B(t) = Exp(ν t Ĥ_I) ⊗ q0 ⊗ Exp(−λ t e3),  ν = |H|/It,  λ = (I3 − It)/It · ω3,
 // which the RK4 truth must reproduce; for an asymmetric body H_I and the energy are conserved.
 TEST(SimulateTruth, TumbleMatchesClosedFormAndConservesMomentum) {
-  Scenario s = base_scenario(MotionKind::kTumble);
+  Scenario s = base_scenario(MotionKind::tumble);
   s.duration = 300.0;
   s.attitude.q0_I_B = from_axis_angle(Eigen::Vector3d(1.0, 2.0, -1.0), 0.8);
   s.attitude.omega_B = Eigen::Vector3d(0.03, -0.02, 0.05);
@@ -465,7 +465,7 @@ TEST(SimulateGyro, SamplesAreMeanRatesOverTheInterval) {
 }
 
 TEST(SimulateGyro, ScaleFactorMisalignmentAndMountingAreApplied) {
-  Scenario s = quiet(base_scenario(MotionKind::kSpin));
+  Scenario s = quiet(base_scenario(MotionKind::spin));
   s.attitude.omega_B = Eigen::Vector3d(0.01, -0.02, 0.03);
   s.gyro.q_B_G = from_axis_angle(Eigen::Vector3d(1.0, 1.0, 0.0), 0.5);
   s.gyro.scale_factor = Eigen::Vector3d(1e-3, -2e-3, 5e-4);
@@ -485,7 +485,7 @@ TEST(SimulateGyro, ScaleFactorMisalignmentAndMountingAreApplied) {
 // samples. RRW: bias increments have variance σ_u²Δt; the interval mean of the walk deviates from
 // the average of its end values with variance σ_u²Δt/12, independently of the increment.
 TEST(SimulateGyro, NoiseHasTheExactDiscreteStatistics) {
-  Scenario s = quiet(base_scenario(MotionKind::kInertial));
+  Scenario s = quiet(base_scenario(MotionKind::inertial));
   s.duration = 2000.0;
   s.gyro.rate_hz = 10.0;
   const double dt = 0.1;
@@ -574,7 +574,7 @@ TEST(SimulateGyro, SaturationClipsEachAxis) {
 // A slowly spinning body far from the Earth's shadowing (exclusions wide enough that no star in
 // the field can be behind the Earth), so every star choice can be checked by brute force.
 Scenario star_scenario() {
-  Scenario s = base_scenario(MotionKind::kSpin);
+  Scenario s = base_scenario(MotionKind::spin);
   s.duration = 200.0;
   s.attitude.q0_I_B = from_axis_angle(Eigen::Vector3d(0.2, 1.0, -0.4), 2.0);
   s.attitude.omega_B = Eigen::Vector3d(0.01, 0.005, -0.008);
@@ -671,7 +671,7 @@ TEST(SimulateStars, FalseStarsAreFlaggedAndInconsistent) {
 // The boresight sweeps through the Sun once per turn; an exposure is excluded exactly when the
 // independently computed Sun angle is inside the exclusion cone (and the Earth test likewise).
 TEST(SimulateStars, SunAndEarthExclusionHappenAtTheRightGeometry) {
-  Scenario s = base_scenario(MotionKind::kSpin);
+  Scenario s = base_scenario(MotionKind::spin);
   s.duration = 600.0;
   const sky::JulianDate jd = epoch_tt(s.epoch);
   const Eigen::Vector3d sun0 = almanac_sun_J2000(jd.jd1 + jd.jd2);
@@ -699,13 +699,13 @@ TEST(SimulateStars, SunAndEarthExclusionHappenAtTheRightGeometry) {
     EXPECT_NEAR(r.earth_limb_angle, limb, 1e-6);
     if (std::abs(sun_angle - 30 * kDeg) < 0.05 * kDeg) continue;  // too close to call
     const bool in_sun = sun_angle < 30 * kDeg;
-    EXPECT_EQ(r.status == ExposureStatus::kSunExcluded, in_sun) << r.t;
+    EXPECT_EQ(r.status == ExposureStatus::sun_excluded, in_sun) << r.t;
     if (!in_sun) {
-      EXPECT_EQ(r.status == ExposureStatus::kEarthExcluded, limb < 10 * kDeg) << r.t;
+      EXPECT_EQ(r.status == ExposureStatus::earth_excluded, limb < 10 * kDeg) << r.t;
     }
-    sun += r.status == ExposureStatus::kSunExcluded;
-    earth += r.status == ExposureStatus::kEarthExcluded;
-    ok += r.status == ExposureStatus::kOk;
+    sun += r.status == ExposureStatus::sun_excluded;
+    earth += r.status == ExposureStatus::earth_excluded;
+    ok += r.status == ExposureStatus::ok;
   }
   // 60° of a 360° sweep is in the Sun cone: t ∈ [0, 50] ∪ [550, 600], 102 of 601 exposures
   // (give or take the ones too close to the boundary to call).
@@ -716,7 +716,7 @@ TEST(SimulateStars, SunAndEarthExclusionHappenAtTheRightGeometry) {
   for (const StarExposure& e : d.exposures) {
     const auto it = std::find_if(d.schedule.begin(), d.schedule.end(), [&](const ExposureRecord& r) { return r.t == e.t; });
     ASSERT_NE(it, d.schedule.end());
-    EXPECT_EQ(it->status, ExposureStatus::kOk);
+    EXPECT_EQ(it->status, ExposureStatus::ok);
   }
 }
 
@@ -726,7 +726,7 @@ TEST(SimulateStars, NadirLookingTrackerIsAlwaysBlockedByTheEarth) {
   s.trackers[1].q_B_S = Quaternion::identity();  // +z_S = +z_B = nadir
   const SimulatedDataset d = simulate(s, synthetic_catalog(), 6);
   for (const ExposureRecord& r : d.schedule) {
-    EXPECT_EQ(r.status == ExposureStatus::kEarthExcluded, r.tracker == 1);
+    EXPECT_EQ(r.status == ExposureStatus::earth_excluded, r.tracker == 1);
     if (r.tracker == 1) {
       EXPECT_NEAR(r.earth_limb_angle, -std::asin(kEarthRadius / (kEarthRadius + 500e3)), 1e-9);
     }

@@ -55,10 +55,10 @@ struct HeaderSpec {
 };
 
 /// Why a text is not a number (see parse_number).
-enum class NumberError { kNone, kEmpty, kSyntax, kNonFinite, kOutOfRange };
+enum class NumberError { none, empty, syntax, non_finite, out_of_range };
 
 /// Parses the whole of `text` as a finite double (the dialect's number syntax, above).
-/// Returns kNone and sets `value` on success; on failure `value` is unspecified.
+/// Returns NumberError::none and sets `value` on success; on failure `value` is unspecified.
 NumberError parse_number(std::string_view text, double& value);
 
 /// Why a text cannot be written as a text field; nullopt when it can. A text field is

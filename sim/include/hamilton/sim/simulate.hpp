@@ -85,21 +85,21 @@ struct Slew {
 
 /// How the body moves.
 enum class MotionKind {
-  kInertial,  ///< q_I_B(t) = q0 (the rate is zero)
-  kSpin,      ///< constant body rate: q_I_B(t) = q0 ⊗ Exp(omega_B t)
-  kNadir,     ///< LVLH nadir pointing: +z_B to the Earth's centre, +y_B along −(orbit normal),
-              ///< +x_B = y × z (the velocity direction); omega_B = [0, −n, 0]. q0 is ignored.
-  kSlews,     ///< holds q0 except during the listed slews (closed form)
-  kTumble,    ///< torque-free rigid body: I ω̇ = −ω × (I ω), integrated numerically (RK4)
+  inertial,  ///< q_I_B(t) = q0 (the rate is zero)
+  spin,      ///< constant body rate: q_I_B(t) = q0 ⊗ Exp(omega_B t)
+  nadir,     ///< LVLH nadir pointing: +z_B to the Earth's centre, +y_B along −(orbit normal),
+             ///< +x_B = y × z (the velocity direction); omega_B = [0, −n, 0]. q0 is ignored.
+  slews,     ///< holds q0 except during the listed slews (closed form)
+  tumble,    ///< torque-free rigid body: I ω̇ = −ω × (I ω), integrated numerically (RK4)
 };
 
 /// The true attitude motion.
 struct AttitudeProfile {
-  MotionKind kind = MotionKind::kInertial;
-  Quaternion q0_I_B = Quaternion::identity();            ///< attitude at t = 0 (not for kNadir)
-  Eigen::Vector3d omega_B = Eigen::Vector3d::Zero();     ///< kSpin: the rate; kTumble: initial rate [rad/s]
-  Eigen::Matrix3d inertia = Eigen::Matrix3d::Identity(); ///< kTumble: inertia tensor in B [kg m²], SPD
-  std::vector<Slew> slews;                               ///< kSlews
+  MotionKind kind = MotionKind::inertial;
+  Quaternion q0_I_B = Quaternion::identity();            ///< attitude at t = 0 (not for nadir motion)
+  Eigen::Vector3d omega_B = Eigen::Vector3d::Zero();     ///< spin: the rate; tumble: the initial rate [rad/s]
+  Eigen::Matrix3d inertia = Eigen::Matrix3d::Identity(); ///< tumble: inertia tensor in B [kg m²], SPD
+  std::vector<Slew> slews;                               ///< MotionKind::slews
 };
 
 /// The gyro package: mounting, noise and the deterministic error terms.
@@ -160,7 +160,7 @@ struct Scenario {
   std::string name = "scenario";               ///< dataset name (free form)
   std::string epoch = "2026-03-20T00:00:00Z";  ///< UTC of t = 0, "YYYY-MM-DDThh:mm:ss[.fff]Z"
   double duration = 600.0;                     ///< [s] > 0; samples at t ∈ [0, duration]
-  /// Truth sub-steps per gyro interval for numerically integrated motion (kTumble) [≥ 1].
+  /// Truth sub-steps per gyro interval for numerically integrated motion (MotionKind::tumble) [≥ 1].
   std::size_t truth_substeps = 10;
   OrbitModel orbit;
   AttitudeProfile attitude;
@@ -217,8 +217,8 @@ struct TruthState {
   Eigen::Vector3d alpha_B = Eigen::Vector3d::Zero();
 };
 
-/// The true attitude trajectory of a scenario over [0, duration]. Closed form for kInertial,
-/// kSpin, kNadir and kSlews; for kTumble the state (q, ω, α) is integrated by classical RK4 at
+/// The true attitude trajectory of a scenario over [0, duration]. Closed form for inertial,
+/// spin, nadir and slews; for tumble the state (q, ω, α) is integrated by classical RK4 at
 /// step h = 1 / (gyro rate · truth_substeps), stored at the gyro sample times, and advanced from
 /// the last stored node by RK4 sub-steps of at most h for other times.
 class TruthTrajectory {
@@ -240,7 +240,7 @@ class TruthTrajectory {
   Quaternion q_nadir0_ = Quaternion::identity();
   std::vector<Quaternion> slew_start_q_;       // attitude at each slew's start
   std::vector<Eigen::Vector3d> slew_alpha0_;   // α at each slew's start
-  // kTumble: nodes at t = k / rate_hz
+  // MotionKind::tumble: nodes at t = k / rate_hz
   double node_rate_hz_ = 1.0;
   double step_ = 0.0;
   std::vector<TruthState> nodes_;
@@ -278,17 +278,17 @@ class GyroSimulator {
 
 /// Why an exposure produced no stars.
 enum class ExposureStatus {
-  kOk,             ///< at least one star was reported
-  kSunExcluded,    ///< boresight within sun_exclusion of the Sun
-  kEarthExcluded,  ///< boresight within earth_exclusion of the limb or on the disc
-  kNoStars,        ///< nothing brighter than the limit in the field
+  ok,              ///< at least one star was reported
+  sun_excluded,    ///< boresight within sun_exclusion of the Sun
+  earth_excluded,  ///< boresight within earth_exclusion of the limb or on the disc
+  no_stars,        ///< nothing brighter than the limit in the field
 };
 
 /// One scheduled exposure and its outcome.
 struct ExposureRecord {
   double t = 0.0;
   std::size_t tracker = 0;
-  ExposureStatus status = ExposureStatus::kOk;
+  ExposureStatus status = ExposureStatus::ok;
   std::size_t stars = 0;              ///< stars reported (true and false)
   double sun_angle = 0.0;             ///< boresight–Sun angle [rad]
   double earth_limb_angle = 0.0;      ///< boresight–Earth-centre angle minus the disc radius [rad]
