@@ -72,8 +72,8 @@ Quaternion random_rotation(std::mt19937_64& gen) {
 }
 
 bool holds_attitude(const sim::Scenario& s) {
-  return s.attitude.kind == sim::MotionKind::kInertial || s.attitude.kind == sim::MotionKind::kSpin ||
-         s.attitude.kind == sim::MotionKind::kSlews || s.attitude.kind == sim::MotionKind::kTumble;
+  return s.attitude.kind == sim::MotionKind::inertial || s.attitude.kind == sim::MotionKind::spin ||
+         s.attitude.kind == sim::MotionKind::slews || s.attitude.kind == sim::MotionKind::tumble;
 }
 
 // Second-half convergence test on the compared samples: every sample of the second half of the
@@ -132,12 +132,12 @@ app::EstimateResult mekf_from_wrong_attitude(const io::Dataset& data, const Quat
       io::EstimateRow row;
       row.t = e.t;
       row.q_I_B = e.q_I_B;
-      row.bias = e.bias_B;
+      row.bias_B = e.bias_B;
       for (int i = 0; i < 3; ++i) {
         row.sigma_att[i] = std::sqrt(e.P(i, i));
-        row.sigma_bias[i] = std::sqrt(e.P(3 + i, 3 + i));
+        row.sigma_bias_B[i] = std::sqrt(e.P(3 + i, 3 + i));
       }
-      row.extra = {e.P(0, 1), e.P(0, 2), e.P(1, 2)};
+      row.cov_att_offdiag = Eigen::Vector3d(e.P(0, 1), e.P(0, 2), e.P(1, 2));
       if (r.rows.empty() || r.rows.back().t < row.t) r.rows.push_back(row);
     }
   };

@@ -3,7 +3,7 @@
 // Compares, in the same binary and on the same inputs, the indexed cone query
 // (Catalog::query_cone: cube-map cells with bounding caps, magnitude-sorted cells) against the
 // reference linear scan (Catalog::query_cone_linear: every star tested, then sorted). Both return
-// the identical list (tests/datasets/test_catalog.cpp checks that on 1000+ cones). Cone centres
+// the identical list (tests/sky/test_catalog.cpp checks that on 1000+ cones). Cone centres
 // are 1024 pre-generated uniform random directions, cycled so that successive iterations touch
 // different parts of the index; every result is passed to DoNotOptimize.
 // Also times loading and indexing the whole stars.dat (125 982 records).

@@ -18,7 +18,7 @@
 #include <system_error>
 
 #ifndef HAMILTON_DEFAULT_CATALOG
-#error "HAMILTON_DEFAULT_CATALOG must be defined by the build (see datasets/CMakeLists.txt)"
+#error "HAMILTON_DEFAULT_CATALOG must be defined by the build (see sky/CMakeLists.txt)"
 #endif
 
 namespace hamilton::sky {

@@ -1,4 +1,4 @@
-// The progress line (cli/progress.hpp) with a fake clock and a temporary file as the terminal:
+// The progress line (hamilton/app/progress.hpp) with a fake clock and a temporary file as the terminal:
 // silent for the first two seconds of a step, then one overwritten line, throttled to one update
 // per 250 ms (except completion), a new step restarts the delay, done() and the destructor erase
 // the line, and a disabled Progress writes nothing.

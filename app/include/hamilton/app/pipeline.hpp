@@ -7,8 +7,8 @@
 //
 // Conventions (docs/conventions.md): q_I_B maps body to inertial, error state q = q̂ ⊗ Exp(δθ)
 // (body frame, full angle), bias in the body frame [rad/s]. Rows carry the 1σ of δθ and of the
-// bias, and the attitude off-diagonal covariances in the extra columns kAttitudeCovarianceColumns
-// (cov_att_xy, cov_att_xz, cov_att_yz [rad²]), which `hamilton evaluate` uses for the full NEES.
+// bias, and the attitude off-diagonal covariances (EstimateRow::cov_att_offdiag, written as the
+// columns cov_att_xy, cov_att_xz, cov_att_yz [rad²]), which `hamilton evaluate` uses for the full NEES.
 #pragma once
 
 #include <hamilton/io/dataset.hpp>
@@ -83,7 +83,7 @@ struct StarVerdict {
 };
 
 struct EstimateResult {
-  std::vector<io::EstimateRow> rows;         ///< extra = kAttitudeCovarianceColumns, time order
+  std::vector<io::EstimateRow> rows;     ///< with cov_att_offdiag, time order
   std::vector<StarVerdict> residuals;   ///< when collect_residuals
   std::size_t stars_used = 0;            ///< star measurements accepted (or used to initialize)
   std::size_t stars_rejected = 0;        ///< rejected by gating, editing, or as unusable

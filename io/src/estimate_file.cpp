@@ -1,0 +1,108 @@
+// The estimate file: EstimateWriter and EstimateReader.
+#include <hamilton/io/dataset.hpp>
+
+#include "dataset_internal.hpp"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <cmath>
+#include <iterator>
+#include <optional>
+#include <stdexcept>
+#include <utility>
+
+namespace hamilton::io {
+
+using namespace detail;
+
+const std::vector<std::string> kEstimateColumns = {
+    "t",           "qx",          "qy",          "qz",           "qw",           "bias_x",       "bias_y",
+    "bias_z",      "sigma_att_x", "sigma_att_y", "sigma_att_z",  "sigma_bias_x", "sigma_bias_y", "sigma_bias_z"};
+
+const std::vector<std::string> kAttitudeCovarianceColumns = {"cov_att_xy", "cov_att_xz", "cov_att_yz"};
+
+// =============================================================================================
+// Estimate output
+// =============================================================================================
+
+EstimateWriter::EstimateWriter(const std::filesystem::path& file, EstimateColumns columns)
+    : file_(file), columns_(columns) {
+  std::vector<std::string> header = kEstimateColumns;
+  if (columns_.cov_att_offdiag) {
+    header.insert(header.end(), kAttitudeCovarianceColumns.begin(), kAttitudeCovarianceColumns.end());
+  }
+  write_header(file_, buf_, header);
+}
+
+void EstimateWriter::write(const EstimateRow& r) {
+  const std::string w = "EstimateWriter";
+  check_time(w, rows_, r.t, last_t_, /*strictly=*/true);
+  check_quaternion(w, rows_, r.q_I_B);
+  if (!finite3(r.bias_B)) bad_data(w, rows_, "bias_B is not finite");
+  if (!finite3(r.sigma_att) || !(r.sigma_att.minCoeff() >= 0.0)) bad_data(w, rows_, "sigma_att must be finite and >= 0");
+  if (!finite3(r.sigma_bias_B) || !(r.sigma_bias_B.minCoeff() >= 0.0)) {
+    bad_data(w, rows_, "sigma_bias_B must be finite and >= 0");
+  }
+  if (columns_.cov_att_offdiag != r.cov_att_offdiag.has_value()) {
+    bad_data(w, rows_, columns_.cov_att_offdiag ? "no cov_att_offdiag, but the file has the covariance columns"
+                                                : "a cov_att_offdiag, but the file has no covariance columns");
+  }
+  if (r.cov_att_offdiag && !finite3(*r.cov_att_offdiag)) bad_data(w, rows_, "cov_att_offdiag is not finite");
+  // The format fixes the sign: qw >= 0. signbit also catches w = -0.0, so "-0" never appears.
+  const Quaternion q = std::signbit(r.q_I_B.w()) ? -r.q_I_B : r.q_I_B;
+  CsvRowWriter row(file_, buf_);
+  row.append(r.t);
+  row.append(q);
+  row.append(r.bias_B);
+  row.append(r.sigma_att);
+  row.append(r.sigma_bias_B);
+  if (r.cov_att_offdiag) row.append(*r.cov_att_offdiag);
+  row.end_row();
+  last_t_ = r.t;
+  ++rows_;
+}
+
+void EstimateWriter::commit() { file_.commit(); }
+
+EstimateReader::EstimateReader(const std::filesystem::path& file) : csv_(csv::Reader::open(file)) { init(); }
+EstimateReader::EstimateReader(std::istream& in, std::string file_name) : csv_(in, std::move(file_name)) { init(); }
+
+void EstimateReader::init() {
+  csv_.read_header({.required = kEstimateColumns, .allow_extra = true});
+  extra_columns_.assign(csv_.columns().begin() + static_cast<std::ptrdiff_t>(kEstimateColumns.size()),
+                        csv_.columns().end());
+  std::optional<std::size_t> cols[3];
+  for (std::size_t i = 0; i < 3; ++i) cols[i] = csv_.column(kAttitudeCovarianceColumns[i]);
+  // Only all three make a covariance; one or two of them are just further columns.
+  if (cols[0] && cols[1] && cols[2]) std::copy(std::begin(cols), std::end(cols), std::begin(cov_col_));
+}
+
+bool EstimateReader::next(EstimateRow& out) {
+  const std::optional<double> t = next_increasing_t(csv_, rows_, last_t_, last_line_, /*rows_required=*/false);
+  if (!t) return false;
+  out.t = *t;
+  out.q_I_B = read_quaternion(csv_, 1);
+  if (out.q_I_B.w() < 0.0) csv_.fail(4, "qw must be >= 0 (estimate files store the sign with qw >= 0)");
+  out.bias_B = Eigen::Vector3d(csv_.number(5), csv_.number(6), csv_.number(7));
+  for (std::size_t i = 0; i < 3; ++i) {
+    out.sigma_att[static_cast<Eigen::Index>(i)] = csv_.number(8 + i);
+    out.sigma_bias_B[static_cast<Eigen::Index>(i)] = csv_.number(11 + i);
+  }
+  for (std::size_t i = 8; i < 14; ++i) {
+    if (csv_.number(i) < 0.0) csv_.fail(i, fmt::format("a standard deviation must be >= 0, found {}", csv_.number(i)));
+  }
+  // Further columns are numbers, whether or not this reader returns them.
+  for (std::size_t i = kEstimateColumns.size(); i < csv_.columns().size(); ++i) (void)csv_.number(i);
+  if (cov_col_[0]) {
+    out.cov_att_offdiag = Eigen::Vector3d(csv_.number(*cov_col_[0]), csv_.number(*cov_col_[1]), csv_.number(*cov_col_[2]));
+  } else {
+    out.cov_att_offdiag.reset();
+  }
+  last_t_ = *t;
+  last_line_ = csv_.line();
+  ++rows_;
+  return true;
+}
+
+}  // namespace hamilton::io
