@@ -3,13 +3,13 @@
 #include <hamilton/core/kinematics.hpp>
 #include <hamilton/core/manifold.hpp>
 #include <hamilton/core/rotation.hpp>
+#include <hamilton/estimation/chi_square.hpp>
 #include <hamilton/estimation/wahba.hpp>
 
 #include <Eigen/Eigenvalues>
 
 #include <algorithm>
 #include <cmath>
-#include <limits>
 #include <numbers>
 #include <string>
 #include <utility>
@@ -17,44 +17,6 @@
 namespace hamilton {
 
 namespace {
-
-// Regularized upper incomplete gamma Q(a, x) = Γ(a, x)/Γ(a): the power series of P(a, x) below
-// x = a + 1 and Legendre's continued fraction of Q(a, x) above (Abramowitz & Stegun 6.5.29 and
-// 6.5.31), each in the region where it converges fast. Computing the upper tail directly keeps
-// the relative accuracy of gate thresholds at probabilities close to 1.
-double gamma_q(double a, double x) {
-  if (x <= 0.0) return 1.0;
-  const double log_prefactor = -x + a * std::log(x) - std::lgamma(a);
-  if (x < a + 1.0) {
-    double term = 1.0 / a;
-    double sum = term;
-    for (int n = 1; n < 10000; ++n) {
-      term *= x / (a + n);
-      sum += term;
-      if (std::abs(term) < std::abs(sum) * 1e-17) break;
-    }
-    return 1.0 - sum * std::exp(log_prefactor);
-  }
-  // Modified Lentz evaluation of the continued fraction.
-  constexpr double tiny = 1e-300;
-  double b = x + 1.0 - a;
-  double c = 1.0 / tiny;
-  double d = 1.0 / b;
-  double h = d;
-  for (int i = 1; i < 10000; ++i) {
-    const double an = -i * (i - a);
-    b += 2.0;
-    d = an * d + b;
-    if (std::abs(d) < tiny) d = tiny;
-    c = b + an / c;
-    if (std::abs(c) < tiny) c = tiny;
-    d = 1.0 / d;
-    const double delta = d * c;
-    h *= delta;
-    if (std::abs(delta - 1.0) < 1e-16) break;
-  }
-  return std::exp(log_prefactor) * h;
-}
 
 constexpr std::size_t kGateTable = 64;
 constexpr double kUnitTolerance = 1e-6;
@@ -113,21 +75,6 @@ struct QuestResult {
 };
 
 }  // namespace
-
-double chi_square_quantile(double probability, int dof) {
-  if (!(probability > 0.0 && probability < 1.0)) throw MekfError("chi_square_quantile: probability must be in (0, 1)");
-  if (dof < 1) throw MekfError("chi_square_quantile: dof must be >= 1");
-  const double a = 0.5 * dof;
-  const double tail = 1.0 - probability;
-  // The quantile in terms of y = x/2: Q(a, y) = tail; Q decreases monotonically in y.
-  double lo = 0.0, hi = std::max(1.0, a);
-  while (gamma_q(a, hi) > tail) hi *= 2.0;
-  for (int i = 0; i < 200 && hi - lo > 1e-15 * hi; ++i) {
-    const double mid = 0.5 * (lo + hi);
-    if (gamma_q(a, mid) > tail) lo = mid; else hi = mid;
-  }
-  return lo + hi;  // 2 · midpoint
-}
 
 double MekfCoefficients::exposure_gate_for(std::size_t n_stars, double probability) const {
   if (n_stars < exposure_gate.size()) return exposure_gate[n_stars];

@@ -14,6 +14,7 @@
 //   * input errors are BatchError.
 #include <hamilton/core/kinematics.hpp>
 #include <hamilton/core/manifold.hpp>
+#include <hamilton/estimation/chi_square.hpp>
 #include "batch/body_quaternion_manifold.hpp"
 #include "batch/preintegration.hpp"
 #include "batch/residuals.hpp"

@@ -5,6 +5,7 @@
 // covariance staying symmetric positive definite over a simulated week.
 #include <hamilton/core/kinematics.hpp>
 #include <hamilton/core/manifold.hpp>
+#include <hamilton/estimation/chi_square.hpp>
 #include <hamilton/estimation/mekf.hpp>
 #include <hamilton/estimation/wahba.hpp>
 
@@ -13,6 +14,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <limits>
 #include <random>
 #include <string>
 #include <vector>
@@ -33,35 +35,6 @@ Vector6d error_of(const SimData& d, const MekfEpoch& e) {
 
 double min_eigenvalue(const Matrix6d& P) {
   return Eigen::SelfAdjointEigenSolver<Matrix6d>(P, Eigen::EigenvaluesOnly).eigenvalues().minCoeff();
-}
-
-// ---------------------------------------------------------------------------------------------
-// χ² quantiles against closed-form CDFs
-// ---------------------------------------------------------------------------------------------
-TEST(ChiSquareQuantile, MatchesClosedFormDistributions) {
-  for (double p : {0.5, 0.9, 0.95, 0.99, 0.9999, 0.999999}) {
-    // dof 2: CDF = 1 − exp(−x/2).
-    EXPECT_NEAR(chi_square_quantile(p, 2), -2.0 * std::log(1.0 - p), 1e-10);
-    // Even dof: CDF = 1 − exp(−x/2) Σ_{k<n} (x/2)^k / k!.
-    for (int n : {2, 5, 10, 32}) {
-      const double x = chi_square_quantile(p, 2 * n);
-      double term = 1.0, sum = 0.0;
-      for (int k = 0; k < n; ++k) {
-        sum += term;
-        term *= 0.5 * x / (k + 1);
-      }
-      EXPECT_NEAR(std::exp(-0.5 * x) * sum, 1.0 - p, 1e-11 * (1.0 - p) + 1e-15) << p << " " << n;
-    }
-    // dof 1: erf(√(x/2)); dof 3: erf(√(x/2)) − √(2x/π) e^{−x/2}.
-    const double x1 = chi_square_quantile(p, 1);
-    EXPECT_NEAR(std::erfc(std::sqrt(0.5 * x1)), 1.0 - p, 1e-10 * (1.0 - p));
-    const double x3 = chi_square_quantile(p, 3);
-    EXPECT_NEAR(std::erfc(std::sqrt(0.5 * x3)) + std::sqrt(2 * x3 / M_PI) * std::exp(-0.5 * x3), 1.0 - p,
-                1e-10 * (1.0 - p));
-  }
-  EXPECT_NEAR(chi_square_quantile(0.9999, 2), 18.4207, 1e-4);
-  EXPECT_THROW(chi_square_quantile(1.0, 2), MekfError);
-  EXPECT_THROW(chi_square_quantile(0.5, 0), MekfError);
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -633,6 +606,17 @@ TEST(MekfState, InvalidInputIsReportedNotUsed) {
   MekfParameters bad3;
   bad3.samples_per_step = 0;
   EXPECT_THROW(Mekf{bad3}, MekfError);
+  // A gate probability outside (0, 1) is the filter's own parameter error (MekfError), caught
+  // before any χ² quantile is computed.
+  for (double prob : {0.0, 1.0, std::numeric_limits<double>::quiet_NaN()}) {
+    for (double MekfParameters::*field :
+         {&MekfParameters::star_gate_probability, &MekfParameters::exposure_gate_probability,
+          &MekfParameters::attitude_gate_probability, &MekfParameters::consistency_probability}) {
+      MekfParameters bad4;
+      bad4.*field = prob;
+      EXPECT_THROW(Mekf{bad4}, MekfError) << prob;
+    }
+  }
 
   MekfParameters p;
   p.gyro.arw = 1e-5;

@@ -5,6 +5,7 @@
 // the filter and consistent (NEES); re-initializations split the smoothing into segments.
 #include <hamilton/core/kinematics.hpp>
 #include <hamilton/core/manifold.hpp>
+#include <hamilton/estimation/chi_square.hpp>
 #include <hamilton/estimation/mekf.hpp>
 #include <hamilton/estimation/smoother.hpp>
 

@@ -37,6 +37,7 @@
 
 #include <hamilton/core/kinematics.hpp>
 #include <hamilton/core/quaternion.hpp>
+#include <hamilton/estimation/chi_square.hpp>  // the gates' quantiles; also reachable for callers of this header
 #include <hamilton/estimation/measurements.hpp>
 #include <hamilton/estimation/models.hpp>
 
@@ -57,12 +58,6 @@ class MekfError : public std::invalid_argument {
  public:
   using std::invalid_argument::invalid_argument;
 };
-
-/// The quantile of the χ² distribution with `dof` degrees of freedom: the x with
-/// P(χ²_dof ≤ x) = probability. Preconditions: 0 < probability < 1, dof ≥ 1; throws MekfError
-/// otherwise. Accurate to ~1e-12 relative (bisection on the regularized incomplete gamma function).
-/// Example: chi_square_quantile(0.9999, 2) = −2 ln(1e−4) = 18.4207.
-double chi_square_quantile(double probability, int dof);
 
 /// A quaternion output of a star tracker (a tracker that solves its own attitude).
 /// Model: q_I_S = q_true_I_S ⊗ Exp(v_S), v_S ~ N(0, cov_S): the noise is a body-frame (S)
