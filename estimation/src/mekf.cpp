@@ -407,27 +407,99 @@ std::optional<QuestResult> quest_from_stars(const std::vector<UsableStar>& stars
 
 }  // namespace
 
-void Mekf::process_group(const std::vector<Pending>& group) {
-  const double t = state_.t;
-  std::vector<MeasurementRecord> records;
-  std::vector<UsableStar> stars;
-  struct ExposureStars {
-    std::size_t first = 0, count = 0;  // range in `stars`
-  };
-  std::vector<ExposureStars> exposures;
-  struct UsableAttitude {
-    std::size_t record = 0;
-    Quaternion q_meas_I_B = Quaternion::identity();
-    Eigen::Matrix3d R_B = Eigen::Matrix3d::Identity();
-  };
-  std::vector<UsableAttitude> attitudes;
+namespace {
 
-  // Validation; every measurement gets a record, in input order.
+// The stars of one exposure inside Mekf::Group::stars.
+struct ExposureStars {
+  std::size_t first = 0, count = 0;
+};
+
+// One tracker quaternion after validation, expressed in B.
+struct UsableAttitude {
+  std::size_t record = 0;  // index into the group's record list
+  Quaternion q_meas_I_B = Quaternion::identity();
+  Eigen::Matrix3d R_B = Eigen::Matrix3d::Identity();  // noise covariance rotated into B [rad²]
+};
+
+}  // namespace
+
+// The working data of process_group(): the group's measurements after validation, what has
+// happened to them so far, and the epoch being built.
+struct Mekf::Group {
+  std::vector<MeasurementRecord> records;  // one per measurement, in input order
+  std::vector<UsableStar> stars;
+  std::vector<ExposureStars> exposures;    // only exposures with at least one usable star
+  std::vector<UsableAttitude> attitudes;
+  std::size_t first_attitude_update = 0;   // tracker quaternions from here on are updates
+  bool considered = false;                 // a measurement was tested against the estimate
+  bool any_accepted = false;               // a measurement updated the estimate
+  MekfEpoch epoch;
+
+  // QUEST on all usable stars, computed at most once per group (it is not needed at most epochs).
+  const std::optional<QuestResult>& quest_of_stars(const MekfParameters& params, const MekfCoefficients& coeffs) {
+    if (!quest_tried) {
+      quest_solution = quest_from_stars(stars, params, coeffs, params.trackers);
+      quest_tried = true;
+    }
+    return quest_solution;
+  }
+
+  // Verdicts of the stars of a QUEST (re-)initialization: the ones QUEST left out as inconsistent
+  // are rejected like a gated star.
+  void mark_quest_stars(Verdict v) {
+    for (std::size_t i = 0; i < stars.size(); ++i) {
+      const bool out = quest_solution && i < quest_solution->outlier.size() && quest_solution->outlier[i];
+      records[stars[i].record].verdict = out ? Verdict::rejected_star_gate : v;
+    }
+  }
+
+  void record_star_residuals(const Quaternion& q, const std::vector<StarTracker>& trackers) {
+    for (const UsableStar& s : stars) {
+      const StarResidual r = star_residual(q, trackers[s.tracker].q_B_S, s.obs);
+      records[s.record].residual.head<2>() = r.y;
+      records[s.record].nis = r.y.squaredNorm() / (s.obs.sigma * s.obs.sigma);
+    }
+  }
+
+  // Stars used by QUEST are not used again as updates; a tracker quaternion at the same time is.
+  void drop_stars() {
+    stars.clear();
+    exposures.clear();
+  }
+
+ private:
+  std::optional<QuestResult> quest_solution;
+  bool quest_tried = false;
+};
+
+void Mekf::process_group(const std::vector<Pending>& group) {
+  Group g = validate_group(group);
+  if (g.stars.empty() && g.attitudes.empty()) {
+    for (MeasurementRecord& r : g.records) log_rejection(std::move(r), nullptr);
+    return;
+  }
+  if (state_.status != MekfStatus::initialized) {
+    if (!initialize_from_group(g)) return;
+  } else {
+    record_prediction(g);
+    reinitialize_if_uncertain(g);
+  }
+  update_with_stars(g);
+  update_with_attitudes(g);
+  reinitialize_if_diverged(g);
+  emit_measurement_epoch(g);
+}
+
+Mekf::Group Mekf::validate_group(const std::vector<Pending>& group) const {
+  const double t = state_.t;
+  Group g;
+  g.epoch.kind = MekfEpoch::Kind::measurement;
+  g.epoch.t = t;
   for (const Pending& p : group) {
     if (p.exposure) {
       const StarExposure& e = *p.exposure;
       const bool tracker_ok = e.tracker < params_.trackers.size();
-      ExposureStars range{stars.size(), 0};
+      ExposureStars range{g.stars.size(), 0};
       for (std::size_t i = 0; i < e.stars.size(); ++i) {
         const StarObservation& o = e.stars[i];
         MeasurementRecord rec;
@@ -442,17 +514,17 @@ void Mekf::process_group(const std::vector<Pending>& group) {
         rec.verdict = ok ? Verdict::accepted : Verdict::rejected_invalid;
         if (ok) {
           UsableStar s;
-          s.record = records.size();
+          s.record = g.records.size();
           s.tracker = e.tracker;
           s.obs = o;
           s.obs.sigma = sigma;
           s.b_B = rotate(params_.trackers[e.tracker].q_B_S, o.b_S);
-          stars.push_back(std::move(s));
+          g.stars.push_back(std::move(s));
           ++range.count;
         }
-        records.push_back(std::move(rec));
+        g.records.push_back(std::move(rec));
       }
-      if (range.count > 0) exposures.push_back(range);
+      if (range.count > 0) g.exposures.push_back(range);
     } else {
       const TrackerAttitude& m = *p.attitude;
       MeasurementRecord rec;
@@ -466,128 +538,94 @@ void Mekf::process_group(const std::vector<Pending>& group) {
         const Quaternion& q_B_S = params_.trackers[m.tracker].q_B_S;
         const Eigen::Matrix3d R_B_S = to_rotation_matrix(q_B_S);
         UsableAttitude a;
-        a.record = records.size();
+        a.record = g.records.size();
         a.q_meas_I_B = (m.q_I_S.normalized() * q_B_S.conjugate()).normalized();
         a.R_B = R_B_S * (0.5 * (m.cov_S + m.cov_S.transpose())) * R_B_S.transpose();
-        attitudes.push_back(a);
+        g.attitudes.push_back(a);
       }
-      records.push_back(std::move(rec));
+      g.records.push_back(std::move(rec));
     }
   }
-  if (stars.empty() && attitudes.empty()) {
-    for (MeasurementRecord& r : records) log_rejection(std::move(r), nullptr);
-    return;
-  }
+  return g;
+}
 
-  const double bias_var = coeffs_.bias_sigma * coeffs_.bias_sigma;
-  std::optional<QuestResult> quest_sol;
-  bool quest_tried = false;
-  auto get_quest = [&]() -> const std::optional<QuestResult>& {
-    if (!quest_tried) {
-      quest_sol = quest_from_stars(stars, params_, coeffs_, params_.trackers);
-      quest_tried = true;
-    }
-    return quest_sol;
-  };
-  // Verdicts of the stars of a QUEST (re-)initialization: the ones QUEST left out as inconsistent
-  // are rejected like a gated star.
-  auto mark_stars = [&](Verdict v) {
-    for (std::size_t i = 0; i < stars.size(); ++i) {
-      const bool out = quest_sol && i < quest_sol->outlier.size() && quest_sol->outlier[i];
-      records[stars[i].record].verdict = out ? Verdict::rejected_star_gate : v;
-    }
-  };
-  auto star_record_residuals = [&](const Quaternion& q) {
-    for (const UsableStar& s : stars) {
-      const StarResidual r = star_residual(q, params_.trackers[s.tracker].q_B_S, s.obs);
-      records[s.record].residual.head<2>() = r.y;
-      records[s.record].nis = r.y.squaredNorm() / (s.obs.sigma * s.obs.sigma);
-    }
-  };
-
-  MekfEpoch epoch;
-  epoch.kind = MekfEpoch::Kind::measurement;
-  epoch.t = t;
-  std::size_t first_attitude_update = 0;  // tracker quaternions from here on are updates
-
-  if (state_.status != MekfStatus::initialized) {
-    const std::optional<QuestResult>& qs = get_quest();
-    if (qs) {
-      state_.q_I_B = qs->q_I_B;
-      state_.P.setZero();
-      state_.P.topLeftCorner<3, 3>() = qs->P;
-      mark_stars(Verdict::used_for_initialization);
-      star_record_residuals(qs->q_I_B);
-    } else if (!attitudes.empty()) {
-      state_.q_I_B = attitudes[0].q_meas_I_B;
-      state_.P.setZero();
-      state_.P.topLeftCorner<3, 3>() = attitudes[0].R_B;
-      records[attitudes[0].record].verdict = Verdict::used_for_initialization;
-      first_attitude_update = 1;
-    } else {
-      for (MeasurementRecord& r : records) {
-        if (r.verdict == Verdict::accepted) r.verdict = Verdict::rejected_not_initialized;
-        log_rejection(std::move(r), nullptr);
-      }
-      return;
-    }
-    state_.status = MekfStatus::initialized;
-    state_.bias_B.setZero();
-    state_.P.bottomRightCorner<3, 3>() = bias_var * Eigen::Matrix3d::Identity();
-    state_.rejection_streak = 0;
-    epoch.reinitialized = true;
-    epoch.q_pred_I_B = canonical(state_.q_I_B);
-    epoch.bias_pred_B = state_.bias_B;
-    epoch.P_pred = state_.P;
-    // Stars used by QUEST are not used again; a tracker quaternion at the same time is.
-    stars.clear();
-    exposures.clear();
+bool Mekf::initialize_from_group(Group& g) {
+  const std::optional<QuestResult>& qs = g.quest_of_stars(params_, coeffs_);
+  if (qs) {
+    state_.q_I_B = qs->q_I_B;
+    state_.P.setZero();
+    state_.P.topLeftCorner<3, 3>() = qs->P;
+    g.mark_quest_stars(Verdict::used_for_initialization);
+    g.record_star_residuals(qs->q_I_B, params_.trackers);
+  } else if (!g.attitudes.empty()) {
+    state_.q_I_B = g.attitudes[0].q_meas_I_B;
+    state_.P.setZero();
+    state_.P.topLeftCorner<3, 3>() = g.attitudes[0].R_B;
+    g.records[g.attitudes[0].record].verdict = Verdict::used_for_initialization;
+    g.first_attitude_update = 1;
   } else {
-    epoch.q_pred_I_B = canonical(state_.q_I_B);
-    epoch.bias_pred_B = state_.bias_B;
-    epoch.P_pred = state_.P;
-    epoch.Phi = phi_T_.transpose();
-    epoch.linked = state_.has_epoch;
-
-    // λ_max ≤ trace for a positive semi-definite block: when even the trace is below the limit
-    // the eigen-decomposition (a quarter of an exposure's cost) cannot change the decision.
-    const Eigen::Matrix3d P_att = state_.P.topLeftCorner<3, 3>();
-    const bool may_exceed = 9.0 * P_att.trace() > params_.reinit_sigma3 * params_.reinit_sigma3;
-    const double sigma3 = may_exceed ? 3.0 * std::sqrt(max_eigenvalue(P_att)) : 0.0;
-    const std::optional<QuestResult>* qs_rule1 = nullptr;
-    if (sigma3 > params_.reinit_sigma3) {
-      const std::optional<QuestResult>& qs = get_quest();
-      if (qs && qs->determines_well) qs_rule1 = &qs;
+    for (MeasurementRecord& r : g.records) {
+      if (r.verdict == Verdict::accepted) r.verdict = Verdict::rejected_not_initialized;
+      log_rejection(std::move(r), nullptr);
     }
-    if (qs_rule1) {
-      // Rule 1: the prediction is too uncertain for a linearized update; the stars alone are
-      // not. The new attitude error is that of QUEST, independent of the bias error, so the
-      // cross-covariance is zero; the bias and its covariance are kept.
-      state_.q_I_B = (*qs_rule1)->q_I_B;
-      state_.P.topLeftCorner<3, 3>() = (*qs_rule1)->P;
-      state_.P.topRightCorner<3, 3>().setZero();
-      state_.P.bottomLeftCorner<3, 3>().setZero();
-      mark_stars(Verdict::used_for_initialization);
-      star_record_residuals(state_.q_I_B);
-      epoch.reinitialized = true;
-      epoch.linked = false;
-      state_.rejection_streak = 0;
-      stars.clear();
-      exposures.clear();
-    }
+    return false;
   }
+  const double bias_var = coeffs_.bias_sigma * coeffs_.bias_sigma;
+  state_.status = MekfStatus::initialized;
+  state_.bias_B.setZero();
+  state_.P.bottomRightCorner<3, 3>() = bias_var * Eigen::Matrix3d::Identity();
+  state_.rejection_streak = 0;
+  g.epoch.reinitialized = true;
+  g.epoch.q_pred_I_B = canonical(state_.q_I_B);
+  g.epoch.bias_pred_B = state_.bias_B;
+  g.epoch.P_pred = state_.P;
+  g.drop_stars();
+  return true;
+}
 
-  bool considered = false, any_accepted = false;
+void Mekf::record_prediction(Group& g) const {
+  g.epoch.q_pred_I_B = canonical(state_.q_I_B);
+  g.epoch.bias_pred_B = state_.bias_B;
+  g.epoch.P_pred = state_.P;
+  g.epoch.Phi = phi_T_.transpose();
+  g.epoch.linked = state_.has_epoch;
+}
+
+void Mekf::reinitialize_if_uncertain(Group& g) {
+  // λ_max ≤ trace for a positive semi-definite block: when even the trace is below the limit
+  // the eigen-decomposition (a quarter of an exposure's cost) cannot change the decision.
+  const Eigen::Matrix3d P_att = state_.P.topLeftCorner<3, 3>();
+  const bool may_exceed = 9.0 * P_att.trace() > params_.reinit_sigma3 * params_.reinit_sigma3;
+  const double sigma3 = may_exceed ? 3.0 * std::sqrt(max_eigenvalue(P_att)) : 0.0;
+  if (!(sigma3 > params_.reinit_sigma3)) return;
+  const std::optional<QuestResult>& qs = g.quest_of_stars(params_, coeffs_);
+  if (!(qs && qs->determines_well)) return;
+  // The prediction is too uncertain for a linearized update; the stars alone are not. The new
+  // attitude error is that of QUEST, independent of the bias error, so the cross-covariance is
+  // zero; the bias and its covariance are kept.
+  state_.q_I_B = qs->q_I_B;
+  state_.P.topLeftCorner<3, 3>() = qs->P;
+  state_.P.topRightCorner<3, 3>().setZero();
+  state_.P.bottomLeftCorner<3, 3>().setZero();
+  g.mark_quest_stars(Verdict::used_for_initialization);
+  g.record_star_residuals(state_.q_I_B, params_.trackers);
+  g.epoch.reinitialized = true;
+  g.epoch.linked = false;
+  state_.rejection_streak = 0;
+  g.drop_stars();
+}
+
+void Mekf::update_with_stars(Group& g) {
   // Sequential update of each exposure on a tentative copy, so that the exposure gate can undo it.
-  for (const ExposureStars& ex : exposures) {
+  for (const ExposureStars& ex : g.exposures) {
     Quaternion q = state_.q_I_B;
     Eigen::Vector3d b = state_.bias_B;
     Matrix6d P = state_.P;
     double nis_sum = 0.0;
     std::vector<std::size_t> accepted;
     for (std::size_t k = ex.first; k < ex.first + ex.count; ++k) {
-      const UsableStar& s = stars[k];
-      MeasurementRecord& rec = records[s.record];
+      const UsableStar& s = g.stars[k];
+      MeasurementRecord& rec = g.records[s.record];
       const StarResidual r = star_residual(q, params_.trackers[s.tracker].q_B_S, s.obs);
       const double var = s.obs.sigma * s.obs.sigma;
       // H₆ = [H 0] (stars do not see the bias), so P H₆ᵀ needs only the attitude columns of P.
@@ -597,7 +635,7 @@ void Mekf::process_group(const std::vector<Pending>& group) {
       const double nis = r.y.dot(S_inv * r.y);
       rec.residual.head<2>() = r.y;
       rec.nis = nis;
-      considered = true;
+      g.considered = true;
       if (params_.gating && !(nis <= coeffs_.star_gate)) {
         rec.verdict = Verdict::rejected_star_gate;
         continue;
@@ -620,25 +658,27 @@ void Mekf::process_group(const std::vector<Pending>& group) {
     if (accepted.empty()) continue;
     const double gate = coeffs_.exposure_gate_for(accepted.size(), params_.exposure_gate_probability);
     if (params_.gating && !(nis_sum <= gate)) {
-      for (std::size_t r : accepted) records[r].verdict = Verdict::rejected_exposure_gate;
+      for (std::size_t r : accepted) g.records[r].verdict = Verdict::rejected_exposure_gate;
       continue;
     }
     state_.q_I_B = q;
     state_.bias_B = b;
     state_.P = P;
-    any_accepted = true;
+    g.any_accepted = true;
   }
+}
 
-  for (std::size_t i = first_attitude_update; i < attitudes.size(); ++i) {
-    const UsableAttitude& a = attitudes[i];
-    MeasurementRecord& rec = records[a.record];
+void Mekf::update_with_attitudes(Group& g) {
+  for (std::size_t i = g.first_attitude_update; i < g.attitudes.size(); ++i) {
+    const UsableAttitude& a = g.attitudes[i];
+    MeasurementRecord& rec = g.records[a.record];
     const Eigen::Vector3d y = boxminus(a.q_meas_I_B, state_.q_I_B);
     const Eigen::Matrix3d S = state_.P.topLeftCorner<3, 3>() + a.R_B;
     const Eigen::LLT<Eigen::Matrix3d> llt(S);
     const double nis = y.dot(llt.solve(y));
     rec.residual = y;
     rec.nis = nis;
-    considered = true;
+    g.considered = true;
     if (params_.gating && !(nis <= coeffs_.attitude_gate)) {
       rec.verdict = Verdict::rejected_star_gate;
       continue;
@@ -652,38 +692,43 @@ void Mekf::process_group(const std::vector<Pending>& group) {
     symmetrize(state_.P);
     state_.q_I_B = boxplus(state_.q_I_B, Eigen::Vector3d(dx.head<3>()));
     state_.bias_B += dx.tail<3>();
-    any_accepted = true;
+    g.any_accepted = true;
   }
+}
 
-  if (considered && !any_accepted && !epoch.reinitialized) {
-    const std::optional<QuestResult>& qs = get_quest();
+void Mekf::reinitialize_if_diverged(Group& g) {
+  if (g.considered && !g.any_accepted && !g.epoch.reinitialized) {
+    const std::optional<QuestResult>& qs = g.quest_of_stars(params_, coeffs_);
     if (qs && qs->determines_well) {
       if (++state_.rejection_streak >= params_.reinit_after_rejections) {
-        // Rule 2: the filter rejects data that are consistent among themselves: it has diverged
-        // (e.g. an unmodelled bias change during a gap). Restart the attitude from QUEST and give
-        // the bias its prior uncertainty back so that it can be re-learned.
+        // The filter rejects data that are consistent among themselves: it has diverged (e.g. an
+        // unmodelled bias change during a gap). Restart the attitude from QUEST and give the bias
+        // its prior uncertainty back so that it can be re-learned.
+        const double bias_var = coeffs_.bias_sigma * coeffs_.bias_sigma;
         state_.q_I_B = qs->q_I_B;
         state_.P.setZero();
         state_.P.topLeftCorner<3, 3>() = qs->P;
         state_.P.bottomRightCorner<3, 3>() = bias_var * Eigen::Matrix3d::Identity();
-        mark_stars(Verdict::used_for_initialization);
-        epoch.reinitialized = true;
-        epoch.linked = false;
+        g.mark_quest_stars(Verdict::used_for_initialization);
+        g.epoch.reinitialized = true;
+        g.epoch.linked = false;
         state_.rejection_streak = 0;
       }
     }
-  } else if (any_accepted) {
+  } else if (g.any_accepted) {
     state_.rejection_streak = 0;
   }
+}
 
+void Mekf::emit_measurement_epoch(Group& g) {
   state_.has_epoch = true;
   phi_T_.setIdentity();
   phi_bottom_is_0_I_ = true;
-  epoch.q_I_B = canonical(state_.q_I_B);
-  epoch.bias_B = state_.bias_B;
-  epoch.P = state_.P;
-  for (MeasurementRecord& r : records) log_rejection(std::move(r), &epoch.records);
-  epochs_.push_back(std::move(epoch));
+  g.epoch.q_I_B = canonical(state_.q_I_B);
+  g.epoch.bias_B = state_.bias_B;
+  g.epoch.P = state_.P;
+  for (MeasurementRecord& r : g.records) log_rejection(std::move(r), &g.epoch.records);
+  epochs_.push_back(std::move(g.epoch));
 }
 
 }  // namespace hamilton

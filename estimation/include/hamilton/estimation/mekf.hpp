@@ -281,7 +281,49 @@ class Mekf {
   void flush_step();
   void covariance_step(const Eigen::Vector3d& omega_hat_B, double dt);
   void process_queue_until(double t, const Eigen::Vector3d& omega_G);
+
+  // One measurement group (every measurement with one time stamp), processed at state_.t, which
+  // equals that time stamp. process_group() runs the steps below in this order; each step works
+  // on the Group (defined in mekf.cpp: the records, the usable stars and tracker quaternions, the
+  // epoch being built, and QUEST on the group's stars, computed at most once).
+  struct Group;
   void process_group(const std::vector<Pending>& group);
+  /// Validation: gives every measurement a MeasurementRecord, in input order (verdict accepted or
+  /// rejected_invalid), and collects the usable stars (rotated into B, σ defaulted from their
+  /// tracker) and tracker quaternions (in B, with the noise covariance rotated into B). Changes no
+  /// state. Precondition: state_.t is the group's time.
+  Group validate_group(const std::vector<Pending>& group) const;
+  /// First initialization, for a filter that is not initialized: from QUEST on the group's stars,
+  /// else from the first usable tracker quaternion (the others are then updates). Sets the
+  /// attitude, bias 0, P (attitude block from the measurement, bias block bias_sigma² I) and the
+  /// epoch's prediction; the stars used are not updated with again. Returns false when neither is
+  /// possible: then every record has been logged (accepted ones as rejected_not_initialized) and
+  /// the group is finished. Precondition: the group has a usable star or tracker quaternion.
+  bool initialize_from_group(Group& g);
+  /// For an initialized filter: the prediction before the update (state, P, Φ since the previous
+  /// epoch, linked) into the epoch.
+  void record_prediction(Group& g) const;
+  /// Re-initialization rule 1 (MekfParameters::reinit_sigma3): when the predicted attitude 3σ is
+  /// above the limit and the group's stars determine the attitude well, the attitude and its
+  /// covariance are replaced by QUEST's (bias, bias covariance kept, cross-covariance zero) and
+  /// the stars are not updated with. Precondition: initialized, record_prediction() done.
+  void reinitialize_if_uncertain(Group& g);
+  /// Sequential star updates, exposure by exposure, each on a tentative copy of the state so that
+  /// the exposure gate can undo it: per-star χ²(2) gate, Joseph form, reset after every accepted
+  /// star; the records get the residual, NIS and verdict. Precondition: initialized.
+  void update_with_stars(Group& g);
+  /// Tracker-quaternion updates (χ²(3) gate, Joseph form), in input order, after the stars.
+  /// Precondition: initialized.
+  void update_with_attitudes(Group& g);
+  /// Re-initialization rule 2 (MekfParameters::reinit_after_rejections): counts groups in which
+  /// every tested measurement was rejected while the stars determine the attitude well, and at
+  /// the limit restarts the attitude from QUEST with the bias covariance reset to its prior. Any
+  /// accepted measurement resets the count. Precondition: the updates are done.
+  void reinitialize_if_diverged(Group& g);
+  /// Completes the epoch with the updated state, starts a new Φ_since_epoch, logs every record
+  /// (rejections also into rejections_) and appends the epoch to epochs_. Last step.
+  void emit_measurement_epoch(Group& g);
+
   void log_rejection(MeasurementRecord record, std::vector<MeasurementRecord>* epoch_records);
   void reject_pending(const Pending& p, Verdict verdict);
   void emit_gyro_epoch();
