@@ -1,6 +1,9 @@
 // hamilton — marginal covariances of a block-tridiagonal (optionally arrow-shaped) information
 // matrix in O(N) time and memory, by "selected inversion": only the blocks of Λ⁻¹ inside the
-// band of Λ are formed, never the dense N·n × N·n inverse.
+// band of Λ are formed, never the dense N·n × N·n inverse. The derivation (block LDLᵀ forward
+// pass, Takahashi's identity and the backward recursion, the arrow variant by the Schur complement
+// of the chain) and the reasons for the numerical choices are in docs/batch.md, "The O(N)
+// covariance: derivations".
 //
 // Where this is used: the batch solver's Gauss–Newton information Λ = JᵀJ at the solution, with
 // one state block per star-exposure epoch k = 0…N−1 in epoch order.
@@ -17,51 +20,22 @@
 //   Λ_{k,k}   = D_k                  k = 0…N−1    (symmetric)
 //   Λ_{k,k+1} = B_k,  Λ_{k+1,k} = B_kᵀ  k = 0…N−2
 //   all other Λ_{j,k} = 0.
+// Arrow variant, state ordered [x_0 … x_{N−1}, c], c ∈ ℝᵐ:
+//   Λ = [[T, C], [Cᵀ, A]],  T block-tridiagonal as above, C = [C_0; …; C_{N−1}] (C_k: n×m),
+//   A: m×m symmetric.
 //
-// Algorithm (derivation; see Rue & Held, "Gaussian Markov Random Fields", 2005, §2.4 and §2.3.1;
-// K. Takahashi, J. Fagan, M.-S. Chen, "Formation of a sparse bus impedance matrix and its
-// application to short circuit study", PICA 1973; A. M. Erisman, W. F. Tinney, "On computing
-// certain elements of the inverse of a sparse matrix", CACM 18(3), 1975):
-//   1. Forward pass (block LDLᵀ, Λ = L·diag(S)·Lᵀ with L unit lower block-bidiagonal,
-//      L_{k+1,k} = G_kᵀ):
-//          S_0 = D_0,   G_k = S_k⁻¹ B_k,   S_{k+1} = D_{k+1} − B_kᵀ S_k⁻¹ B_k.
-//      S_k is the information of x_k given the data of epochs 0…k only (the "filter" pass).
-//   2. Takahashi's identity. From Σ = Λ⁻¹ = L⁻ᵀ diag(S)⁻¹ L⁻¹ follows
-//          Σ = diag(S)⁻¹ L⁻¹ + (I − Lᵀ) Σ.
-//      L⁻¹ is unit lower triangular, so on and above the block diagonal the first term is
-//      diag(S)⁻¹ alone, and I − Lᵀ has −G_k in block (k, k+1) only. Reading off blocks (k,k) and
-//      (k,k+1) gives the backward recursion (k = N−2 … 0):
-//          Σ_{N−1}    = S_{N−1}⁻¹
-//          Σ_{k,k+1}  = −G_k Σ_{k+1}
-//          Σ_k        = S_k⁻¹ + G_k Σ_{k+1} G_kᵀ
-//      which is the Rauch–Tung–Striebel smoother written in information form. Σ_k is a sum of
-//      positive semi-definite terms, so no cancellation occurs in the backward pass.
-//   Cost: O(N n³) flops; memory O(N n²): the inputs and the outputs (the factors X_k, G_k are kept
-//   in the output's storage until the backward pass overwrites them).
+// Cost: O(N n³) time for the chain, O(N (n³ + n² m + n m²) + m³) for the arrow; memory O(N n²)
+// (plus O(N n m) for the arrow): the inputs and the outputs.
 //
-//   Arrow variant, state ordered [x_0 … x_{N−1}, c], c ∈ ℝᵐ:
-//          Λ = [ T   C ]      T block-tridiagonal as above, C = [C_0; …; C_{N−1}] (C_k: n×m),
-//              [ Cᵀ  A ]      A: m×m symmetric.
-//   With W = T⁻¹ C and Y = L⁻¹ C (forward/back substitution with the factors of T, O(N n² m)):
-//          Σ_cc      = P = (A − Cᵀ T⁻¹ C)⁻¹ = (A − Σ_k Y_kᵀ S_k⁻¹ Y_k)⁻¹
-//          Σ_{k,c}   = −W_k P
-//          Σ_{k,k}   = (T⁻¹)_{k,k}   + W_k P W_kᵀ
-//          Σ_{k,k+1} = (T⁻¹)_{k,k+1} + W_k P W_{k+1}ᵀ
-//   (block inverse by the Schur complement of T; (T⁻¹) blocks from the recursion above). This is
-//   exact, and costs O(N (n³ + n² m + n m²) + m³).
-//
-// Numerical care: every D_k (and A) is symmetrized, (M + Mᵀ)/2, before use. Every pivot S_k (and
-// the border's Schur complement) is factored by Cholesky, S_k = L_k L_kᵀ, after scaling it to unit
-// diagonal, and only the triangular factor X_k = L_k⁻¹ is kept: the Schur complements are formed as
-// Gram matrices, S_{k+1} = D_{k+1} − W_kᵀ W_k with W_k = X_k B_k, and S_k⁻¹ = X_kᵀ X_k, which makes
-// the result as accurate as a dense Cholesky inverse (forming B_kᵀ S_k⁻¹ B_k from an explicit
-// inverse loses another factor of cond(S_k); measured 1000× worse at cond(Λ) ≈ 1e5). A pivot is
-// rejected as not positive definite when (a) a diagonal entry is not positive, (b) a diagonal entry
-// of S_k is below `pivot_tolerance` times the same entry of D_k (the elimination cancelled all but
-// the last few digits, so the pivot is rounding noise), (c) the Cholesky factorization fails, or
-// (d) its reciprocal condition estimate is below `pivot_tolerance`. Each output block is
-// symmetrized. The achievable accuracy is that of any Cholesky-based inverse: roughly
-// eps × cond(Λ) relative (in units of sqrt(Σ_ii Σ_jj)), cond taken after diagonal scaling.
+// Pivots and accuracy: only the symmetric parts of D_k and A are used. Every pivot (the
+// information S_k of x_k given epochs 0…k, and the border's Schur complement) is factored by
+// Cholesky after scaling to unit diagonal. A pivot is rejected as not positive definite
+// (NotPositiveDefiniteError) when (a) a diagonal entry is not positive, (b) a diagonal entry of
+// S_k is below `pivot_tolerance` times the same entry of D_k (the elimination cancelled all but
+// the last few digits), (c) the Cholesky factorization fails, or (d) its reciprocal condition
+// estimate is below `pivot_tolerance`. Each output block is symmetrized. The achievable accuracy
+// is that of any Cholesky-based inverse: roughly eps × cond(Λ) relative (in units of
+// sqrt(Σ_ii Σ_jj)), cond taken after diagonal scaling.
 #pragma once
 
 #include <Eigen/Core>
@@ -112,7 +86,7 @@ struct ArrowCovariance {
   Eigen::Matrix<double, m, m> corner;                ///< Σ_{c,c} (symmetric)
 };
 
-/// Tuning of the positive-definiteness test applied to every pivot (see the top of this header).
+/// Tuning of the positive-definiteness test applied to every pivot (criteria at the top of this header).
 struct BandedCovarianceOptions {
   /// A pivot whose (unit-diagonal-scaled) reciprocal condition estimate, or whose diagonal relative
   /// to the diagonal of Λ it came from, falls below this is reported as not positive definite.

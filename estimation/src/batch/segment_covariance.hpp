@@ -16,24 +16,12 @@
 // of its segment, and ordering by time gives a band as wide as a segment.
 //
 // Algorithm: Gaussian elimination along time, keeping only the "frontier" x_k = [δθ_k; δb_{s(k)}]
-// (6), i.e. the information form of the Rauch–Tung–Striebel smoother for the degenerate chain in
-// which the bias is constant inside a segment (Rue & Held, "Gaussian Markov Random Fields", 2005,
-// §2.4: elimination order = time, the separator of the past and the future is x_k).
-//   Forward, k = 0…N−2: the joint information of the frontier and the next epoch's variables is
-//      Y_k (the information of x_k given epochs 0…k) + interval k (+ random walk s(k) and the new
-//      bias if s(k+1) ≠ s(k)) + star information at k+1;
-//   its eliminated part e (δθ_k, plus δb_{s(k)} at a segment change) has, given the rest r =
-//   x_{k+1}, the conditional e = G_k r + ε, Cov ε = M_k⁻¹ (M_k the e-block, G_k = −M_k⁻¹ N_k),
-//   and Y_{k+1} = R_k − N_kᵀ M_k⁻¹ N_k is its Schur complement.
-//   Backward: Σ_{N−1} = Y_{N−1}⁻¹, and for k = N−2…0
-//      Cov(e) = M_k⁻¹ + G_k Σ_{k+1} G_kᵀ,  Cov(e, x_{k+1}) = G_k Σ_{k+1},
-//   from which Σ_k = Cov(x_k) and Cov(x_k, x_{k+1}) are read off (inside a segment the bias is
-//   shared, so its rows come from Σ_{k+1}).
-//   Every M_k and the last Y are factored by Cholesky after scaling to unit diagonal; Schur
-//   complements are formed as Gram matrices of the triangular factor (as in banded_covariance.hpp),
-//   and pivots are tested the same way (BandedCovarianceOptions::pivot_tolerance).
-//   Cost O(N) with 9×9 and 12×12 dense blocks; memory O(N): the inputs, the outputs and one 6×6
-//   G_k and M_k⁻¹ per epoch.
+// (6), which separates the past from the future: the information form of the Rauch–Tung–Striebel
+// smoother for a chain in which the bias is constant inside a segment. The forward and backward
+// recursions are derived in docs/batch.md, "The O(N) covariance: derivations". Pivots are factored
+// and tested as in banded_covariance.hpp (BandedCovarianceOptions::pivot_tolerance).
+// Cost O(N) with 9×9 and 12×12 dense blocks; memory O(N): the inputs, the outputs and one 6×6
+// G_k and M_k⁻¹ per epoch.
 #pragma once
 
 #include "batch/banded_covariance.hpp"

@@ -1,5 +1,8 @@
 // hamilton — static attitude determination from simultaneous vector pairs (Wahba's problem), with
-// the attitude covariance in the estimators' error state.
+// the attitude covariance in the estimators' error state. The derivations (why the eigenvector of
+// K is q_I_B as stored, the covariance and why it is evaluated at the estimate, the thresholds of
+// the degeneracy and uniqueness tests) and the references are in docs/estimators.md, sections
+// "Static attitude determination (Wahba's problem)" and "Static solvers: derivations".
 //
 // Conventions (docs/conventions.md):
 //   * Measurement model: b_B = transform(q_I_B, r_I) + noise, i.e. b = A r with Wertz's attitude
@@ -10,62 +13,35 @@
 //     the model above 2 L(Â) is approximately χ² with 2n − 3 degrees of freedom).
 //   * Error state as in every estimator: q_true = q_est ⊗ Exp(δθ), δθ in the body frame B, full
 //     angle [rad]. P_dtheta = E[δθ δθᵀ] [rad²], body frame.
-//
-// The K matrix and our quaternion. With B = Σ aᵢ bᵢ rᵢᵀ, σ = tr B, S = B + Bᵀ and
-// z = Σ aᵢ bᵢ × rᵢ, the gain tr(A Bᵀ) = Σ aᵢ bᵢ·A rᵢ equals qᵀ K q for the 4×4 symmetric
-//   K = [[S − σI, z], [zᵀ, σ]]   (quaternion ordered [x, y, z, w]),
-// where A is written as A(q) = (w² − |v|²) I + 2 v vᵀ − 2 w [v]× for q = [v, w]. That is the
-// Hamilton matrix of the conjugate: A(q) = to_rotation_matrix(q)ᵀ. Since our A is
-// to_rotation_matrix(q_I_B)ᵀ, the eigenvector of K for its largest eigenvalue, read in storage
-// order [x, y, z, w], IS q_I_B — no conjugation, no reordering (the classical "JPL" quaternion of A
-// has the same four numbers as our Hamilton q_I_B). test_wahba.cpp pins this with known rotations.
-//
-// Covariance. The Fisher information of the model is F = Σ aᵢ (I − bᵢ bᵢᵀ) with the TRUE body
-// directions; its inverse is the Cramér–Rao bound on δθ and, to first order in σ, the error
-// covariance of every optimal (QUEST, q-method, SVD, ESOQ2) solution (Shuster & Oh 1981).
-// The truth is unknown, so wahba_covariance() evaluates F with the ESTIMATED body
-// directions b̂ᵢ = transform(q̂_I_B, rᵢ): P then depends only on the geometry and the estimate (not
-// on the noise of each bᵢ), it is what a filter's measurement Jacobian at q̂ would give, and
-// using the measured bᵢ instead would change it only by O(σ) relative.
+//   * With B = Σ aᵢ bᵢ rᵢᵀ, σ = tr B, S = B + Bᵀ and z = Σ aᵢ bᵢ × rᵢ, Davenport's matrix is
+//     K = [[S − σI, z], [zᵀ, σ]] in the storage order [x, y, z, w]; its eigenvector for the
+//     largest eigenvalue is q_I_B itself (no conjugation, no reordering; test_wahba.cpp pins this
+//     with known rotations).
+//   * The covariance of the optimal solvers (QUEST, q-method, SVD, ESOQ2) and of
+//     wahba_covariance() is P = (Σ aᵢ (I − b̂ᵢ b̂ᵢᵀ))⁻¹ at the ESTIMATED body directions
+//     b̂ᵢ = transform(q̂_I_B, rᵢ): the Cramér–Rao bound, to first order in σ.
 //
 // Input handling, the same for every function here:
 //   * Only directions matter: b_B and r_I are normalized here (any finite non-zero length is
 //     accepted). Zero, non-finite or overflowing vectors throw WahbaError.
 //   * sigma must be finite and > 0, otherwise WahbaError. NaN anywhere throws WahbaError.
 //   * Weights only matter relative to each other: they are scaled by σ_min² internally, so the
-//     attitude does not change with a common factor on every σ and nothing overflows (σ⁻² would
-//     for σ < 1e-154; P itself, ∝ σ², then underflows towards 0, which is its value in doubles).
+//     attitude does not change with a common factor on every σ and nothing overflows.
 //   * Degenerate geometry throws WahbaError: fewer than two pairs, or directions that do not fix
 //     all three axes. The test is on the directions alone (weights play no part), separately for
 //     the measured b and the reference r: with G = Σ (I − vᵢ vᵢᵀ) over the n unit directions,
 //         λ_min(G) < kWahbaMinRcond · λ_max(G),   kWahbaMinRcond = 1e-10   → degenerate.
-//     For two directions at angle θ the ratio is (1 − |cos θ|)/2 ≈ θ²/4, so they must be separated
-//     (and not antiparallel) by more than about 2e-5 rad ≈ 4″ (|b₁ × b₂| ≳ 2e-5). One pair,
-//     identical, antiparallel or all-collinear directions fail it.
-//   * Weights spanning too many decades (or grossly inconsistent pairs) can make the optimum not
-//     unique in floating point: with s₁ ≥ s₂ ≥ s₃ the singular values of B and d = det U det V,
-//     the loss Hessian at the optimum has the eigenvalues s₂ + d s₃ ≤ s₁ + d s₃ ≤ s₁ + s₂ (Markley
-//     1988; for exact data they are those of F), and s₂ + d s₃ ≤ 1000 ε (s₁ + s₂) throws WahbaError.
-//     Above that, the solvers' rounding error about the weakest axis is at most about
-//     6 ε (s₁ + s₂)/(s₂ + d s₃) rad (measured by the tests; ≤ 3e-3 rad at the limit, ~1e-11 rad
-//     for star vectors whose σ differ by 100×). TRIAD uses no weights and skips this test.
+//     Two directions must be separated (and not antiparallel) by more than about 2e-5 rad ≈ 4″.
+//   * A numerically non-unique optimum throws WahbaError: with s₁ ≥ s₂ ≥ s₃ the singular values
+//     of B and d = det U det V, when s₂ + d s₃ ≤ 1000 ε (s₁ + s₂) (weights spanning too many
+//     decades, or grossly inconsistent pairs). Above that, the solvers' rounding error about the
+//     weakest axis is at most about 6 ε (s₁ + s₂)/(s₂ + d s₃) rad. TRIAD uses no weights and
+//     skips this test.
 //   * Every solution is returned with the canonical sign (w ≥ 0, see canonical()).
 //
-// References:
-//   G. Wahba, "A least squares estimate of satellite attitude", SIAM Review 7(3), 1965.
-//   P. B. Davenport, "A vector approach to the algebra of rotations with applications",
-//     NASA TN D-4696, 1968; J. Keat, "Analysis of least-squares attitude determination routine
-//     DOAOP", CSC/TM-77/6034, 1977 (the q-method).
-//   M. D. Shuster, S. D. Oh, "Three-axis attitude determination from vector observations",
-//     J. Guidance and Control 4(1), 70–77, 1981 (QUEST, its covariance, TRIAD's covariance,
-//     the method of sequential rotations).
-//   F. L. Markley, "Attitude determination using vector observations and the singular value
-//     decomposition", J. Astronautical Sciences 36(3), 245–258, 1988.
-//   D. Mortari, "ESOQ: a closed-form solution to the Wahba problem", J. Astronautical Sciences
-//     45(2), 195–205, 1997, and "ESOQ-2 single-point algorithm for fast optimal spacecraft attitude
-//     determination", AAS 97-167, Advances in the Astronautical Sciences 95, 1997 (ESOQ2 proper).
-//   H. D. Black, "A passive system for determining the attitude of a satellite", AIAA J. 2(7),
-//     1964 (TRIAD).
+// Complexity: O(n) time and memory in the number of pairs n for QUEST, the q-method, SVD, ESOQ2
+// and wahba_covariance() (plus fixed 3×3 and 4×4 work); TRIAD sorts the pairs by σ
+// (O(n log n)) and then searches the first usable pair (O(n²) in the worst case).
 #pragma once
 
 #include <hamilton/core/quaternion.hpp>
@@ -117,14 +93,12 @@ class WahbaError : public std::invalid_argument {
 WahbaSolution triad(std::span<const VectorPair> pairs);
 
 /// Shuster's QUEST: λ_max of K by Newton's method on its characteristic polynomial from
-/// λ₀ = Σ aᵢ (monotone from above; iterated until the step is at the rounding level), then the
-/// eigenvector from the adjugate [adj(ρI − S) z, det(ρI − S)], ρ = λ + σ (Shuster & Oh) without
-/// any eigen-decomposition. The polynomial's value is computed as an LU determinant of λI − K and
-/// only its slope from Shuster's coefficients: the coefficient form's rounding would move the root
-/// by ~ε/p′(λ), which ruins the weakly determined axis when the weights span several decades. Near a 180° rotation that eigenvector is 0/0
-/// (the Gibbs vector diverges), so the method of sequential rotations is used: when the estimate
-/// of |w| falls below ½ the reference frame is turned by 180° about x, y or z (whichever makes the
-/// new |w| largest, i.e. the adjugate best conditioned), solved there, and the turn is undone.
+/// λ₀ = Σ aᵢ (the value from an LU determinant of λI − K, the slope from Shuster's coefficients),
+/// then the eigenvector from the adjugate [adj(ρI − S) z, det(ρI − S)], ρ = λ + σ (Shuster & Oh),
+/// without any eigen-decomposition. Valid for every attitude: when |w| would fall below ½ the
+/// reference frame is first turned by 180° about x, y or z (the method of sequential rotations),
+/// and the turn is undone. Why the value is not taken from the coefficients, and how the turn is
+/// chosen: docs/estimators.md, "Static attitude determination (Wahba's problem)".
 WahbaSolution quest(std::span<const VectorPair> pairs);
 
 /// Davenport's q-method: the eigenvector of K for its largest eigenvalue (symmetric eigensolver).
