@@ -1,7 +1,7 @@
 // The MEKF's propagation: the attitude step and the covariance step of every gyro sample, the
 // filter's per-sample cost (docs/benchmarks.md, section "MEKF"). Separate from mekf.cpp because
 // g++ makes its inlining decisions for a translation unit as a whole: with propagation and update
-// in one unit, a change to either moved the other by up to 5% in bench_mekf.
+// in one unit, a change to either can move the other by up to 5% in bench_mekf.
 #include <hamilton/core/kinematics.hpp>
 #include <hamilton/core/rotation.hpp>
 #include <hamilton/estimation/mekf.hpp>

@@ -1,5 +1,5 @@
 // hamilton — the gyro and star-tracker models shared by the MEKF, the RTS smoother and the batch
-// solver. One implementation each, used by all estimators (ARCHITECTURE.md, "Key seams").
+// solver. One implementation each, used by all estimators (docs/architecture.md).
 //
 // Error state (docs/conventions.md): x = [δθ; δb] ∈ ℝ⁶,
 //   q_true = q_est ⊗ Exp(δθ)   (δθ in the body frame B, full angle [rad]),
