@@ -87,7 +87,7 @@ bool converged(const std::vector<evaluation::EvaluationPoint>& points) {
   for (const evaluation::EvaluationPoint& p : points) {
     if (p.t < t_half) continue;
     for (int i = 0; i < 3; ++i) {
-      if (!(std::abs(p.dtheta[i]) <= 10.0 * p.sigma_att[i])) return false;
+      if (!(std::abs(p.dtheta_B[i]) <= 10.0 * p.sigma_att[i])) return false;
     }
   }
   return true;
@@ -101,7 +101,7 @@ struct Context {
 void accumulate(Accumulator& a, const std::vector<evaluation::EvaluationPoint>& points) {
   ++a.runs;
   for (const evaluation::EvaluationPoint& p : points) {
-    a.sum_err2 += p.dtheta.cwiseAbs2();
+    a.sum_err2 += p.dtheta_B.cwiseAbs2();
     a.sum_sigma2 += p.sigma_att.cwiseAbs2();
     a.sum_nees += p.nees_att;
     ++a.samples;

@@ -40,6 +40,7 @@
 #include <hamilton/core/quaternion.hpp>
 #include <hamilton/core/rotation.hpp>
 #include <hamilton/estimation/measurements.hpp>
+#include <hamilton/estimation/chi_square.hpp>
 #include <hamilton/estimation/mekf.hpp>
 #include <hamilton/estimation/models.hpp>
 

@@ -148,10 +148,10 @@ EvaluationPlots write_evaluation_plots(const std::filesystem::path& out_dir, con
       b.low.push_back(-three_sigma);
       b.high.push_back(three_sigma);
       l.x.push_back(e.t);
-      l.y.push_back(e.dtheta[static_cast<Eigen::Index>(i)] * kArcsecPerRad);
+      l.y.push_back(e.dtheta_B[static_cast<Eigen::Index>(i)] * kArcsecPerRad);
     }
-    if (e.bias_error) {
-      bias_error.push_back(*e.bias_error);
+    if (e.bias_error_B) {
+      bias_error.push_back(*e.bias_error_B);
     } else {
       all_have_bias = false;
     }

@@ -60,8 +60,8 @@ EvaluationSummary evaluate_estimate(const std::filesystem::path& truth_csv, cons
     // Advance the truth so that before.t ≤ row.t ≤ after.t.
     while (have_after && after.t < row.t) {
       before = after;
-      before_has_bias = after.bias.has_value();
-      if (before_has_bias) before_bias = *after.bias;
+      before_has_bias = after.bias_B.has_value();
+      if (before_has_bias) before_bias = *after.bias_B;
       have_before = true;
       have_after = truth.next(after);
     }
@@ -72,16 +72,16 @@ EvaluationSummary evaluate_estimate(const std::filesystem::path& truth_csv, cons
     Eigen::Vector3d ref_bias = Eigen::Vector3d::Zero();
     if (have_after && after.t == row.t) {
       ref_q = after.q_I_B;
-      if (after.bias) {
+      if (after.bias_B) {
         ref_has_bias = true;
-        ref_bias = *after.bias;
+        ref_bias = *after.bias_B;
       }
     } else if (have_before && have_after) {
       const double f = (row.t - before.t) / (after.t - before.t);
       ref_q = slerp(before.q_I_B, after.q_I_B, f);
-      if (before_has_bias && after.bias) {
+      if (before_has_bias && after.bias_B) {
         ref_has_bias = true;
-        ref_bias = (1 - f) * before_bias + f * *after.bias;
+        ref_bias = (1 - f) * before_bias + f * *after.bias_B;
       }
     } else {
       ++s.skipped_outside_truth;
@@ -90,9 +90,9 @@ EvaluationSummary evaluate_estimate(const std::filesystem::path& truth_csv, cons
 
     EvaluationPoint p;
     p.t = row.t;
-    p.dtheta = boxminus(ref_q, row.q_I_B);
+    p.dtheta_B = boxminus(ref_q, row.q_I_B);
     p.sigma_att = row.sigma_att;
-    p.sigma_bias = row.sigma_bias_B;
+    p.sigma_bias_B = row.sigma_bias_B;
     Eigen::Matrix3d P = row.sigma_att.cwiseAbs2().asDiagonal();
     if (row.cov_att_offdiag) {
       const Eigen::Vector3d& c = *row.cov_att_offdiag;  // (xy, xz, yz)
@@ -104,24 +104,24 @@ EvaluationSummary evaluate_estimate(const std::filesystem::path& truth_csv, cons
     if (ldlt.info() != Eigen::Success || !ldlt.isPositive() || ldlt.vectorD().minCoeff() <= 0) {
       throw InputError(estimate_csv.string(), estimate.line(), "attitude covariance is not positive definite");
     }
-    p.nees_att = p.dtheta.dot(ldlt.solve(p.dtheta));
+    p.nees_att = p.dtheta_B.dot(ldlt.solve(p.dtheta_B));
     if (ref_has_bias) {
-      p.bias_error = ref_bias - row.bias_B;
+      p.bias_error_B = ref_bias - row.bias_B;
     } else {
       bias_known = false;
     }
 
     ++s.samples;
-    const double angle = p.dtheta.norm();
+    const double angle = p.dtheta_B.norm();
     sum_angle2 += angle * angle;
     s.max_angle_arcsec = std::max(s.max_angle_arcsec, angle * kArcsecPerRad);
-    sum_axis2 += p.dtheta.cwiseAbs2();
+    sum_axis2 += p.dtheta_B.cwiseAbs2();
     sum_sigma2 += p.sigma_att.cwiseAbs2();
-    for (int i = 0; i < 3; ++i) inside[i] += std::abs(p.dtheta[i]) <= 3 * p.sigma_att[i] ? 1 : 0;
+    for (int i = 0; i < 3; ++i) inside[i] += std::abs(p.dtheta_B[i]) <= 3 * p.sigma_att[i] ? 1 : 0;
     sum_nees += p.nees_att;
-    if (p.bias_error) {
-      sum_bias2 += p.bias_error->cwiseAbs2();
-      max_bias = std::max(max_bias, p.bias_error->norm());
+    if (p.bias_error_B) {
+      sum_bias2 += p.bias_error_B->cwiseAbs2();
+      max_bias = std::max(max_bias, p.bias_error_B->norm());
     }
     if (on_point) on_point(p);
   }

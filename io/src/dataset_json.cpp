@@ -376,7 +376,7 @@ void write_dataset(const std::filesystem::path& dir, const DatasetInfo& info, st
   for (const StarExposure& e : exposures) star_writer.write(e);
   std::optional<TruthWriter> truth_writer;
   if (truth) {
-    const bool with_bias = !truth->empty() && truth->front().bias.has_value();
+    const bool with_bias = !truth->empty() && truth->front().bias_B.has_value();
     truth_writer.emplace(dir / *info.truth_file, with_bias);
     for (const AttitudeSample& s : *truth) truth_writer->write(s);
   }

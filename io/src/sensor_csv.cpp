@@ -289,9 +289,9 @@ bool TruthReader::next(AttitudeSample& out) {
   out.t = *t;
   out.q_I_B = read_quaternion(csv_, 1);
   if (bias_col_[0]) {
-    out.bias = Eigen::Vector3d(csv_.number(*bias_col_[0]), csv_.number(*bias_col_[1]), csv_.number(*bias_col_[2]));
+    out.bias_B = Eigen::Vector3d(csv_.number(*bias_col_[0]), csv_.number(*bias_col_[1]), csv_.number(*bias_col_[2]));
   } else {
-    out.bias.reset();
+    out.bias_B.reset();
   }
   last_t_ = *t;
   last_line_ = csv_.line();
@@ -309,14 +309,14 @@ void TruthWriter::write(const AttitudeSample& s) {
   const std::string w = "TruthWriter";
   check_time(w, rows_, s.t, last_t_, /*strictly=*/true);
   check_quaternion(w, rows_, s.q_I_B);
-  if (with_bias_ != s.bias.has_value()) {
+  if (with_bias_ != s.bias_B.has_value()) {
     bad_data(w, rows_, with_bias_ ? "no bias, but the file has bias columns" : "a bias, but the file has no bias columns");
   }
-  if (s.bias && !finite3(*s.bias)) bad_data(w, rows_, "bias is not finite");
+  if (s.bias_B && !finite3(*s.bias_B)) bad_data(w, rows_, "bias is not finite");
   CsvRowWriter row(file_, buf_);
   row.append(s.t);
   row.append(s.q_I_B);
-  if (s.bias) row.append(*s.bias);
+  if (s.bias_B) row.append(*s.bias_B);
   row.end_row();
   last_t_ = s.t;
   ++rows_;

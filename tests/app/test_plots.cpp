@@ -496,7 +496,7 @@ Synthetic write_synthetic(const fs::path& dir, std::size_t n, bool with_bias) {
     AttitudeSample a;
     a.t = t;
     a.q_I_B = boxplus(Quaternion::identity(), Eigen::Vector3d(0.01 * t, -0.002 * t, 0.3));
-    if (with_bias) a.bias = Eigen::Vector3d(1e-5, -2e-5, 3e-5);
+    if (with_bias) a.bias_B = Eigen::Vector3d(1e-5, -2e-5, 3e-5);
     truth.write(a);
   }
   truth.commit();

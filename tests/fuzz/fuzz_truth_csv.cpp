@@ -18,8 +18,8 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
       hamilton::AttitudeSample s;
       while (reader.next(s)) {
         if (!(std::abs(s.q_I_B.norm() - 1.0) <= 2 * hamilton::io::kQuaternionNormTolerance)) __builtin_trap();
-        if (s.bias.has_value() != reader.has_bias()) __builtin_trap();
-        if (s.bias && !s.bias->allFinite()) __builtin_trap();
+        if (s.bias_B.has_value() != reader.has_bias()) __builtin_trap();
+        if (s.bias_B && !s.bias_B->allFinite()) __builtin_trap();
       }
     } catch (const hamilton::InputError&) {
     }

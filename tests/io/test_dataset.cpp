@@ -600,7 +600,7 @@ TEST(Truth, RoundTripWithAndWithoutBias) {
       AttitudeSample s;
       s.t = 0.1 * i;
       s.q_I_B = rng.rotation();  // either sign of w: written as given
-      if (with_bias) s.bias = rng.gaussian(1e-5);
+      if (with_bias) s.bias_B = rng.gaussian(1e-5);
       samples.push_back(s);
     }
     samples[3].q_I_B = Quaternion::from_xyzw(0.0, 0.0, 1.0, -0.0);
@@ -616,9 +616,9 @@ TEST(Truth, RoundTripWithAndWithoutBias) {
       const Eigen::Vector4d a = s.q_I_B.xyzw();
       const Eigen::Vector4d b = samples[n].q_I_B.xyzw();
       for (int c = 0; c < 4; ++c) ASSERT_EQ(bits(a[c]), bits(b[c])) << n;
-      ASSERT_EQ(s.bias.has_value(), with_bias);
+      ASSERT_EQ(s.bias_B.has_value(), with_bias);
       if (with_bias) {
-        for (int c = 0; c < 3; ++c) ASSERT_EQ(bits((*s.bias)[c]), bits((*samples[n].bias)[c]));
+        for (int c = 0; c < 3; ++c) ASSERT_EQ(bits((*s.bias_B)[c]), bits((*samples[n].bias_B)[c]));
       }
       ++n;
     }
@@ -955,7 +955,7 @@ Dataset random_dataset(unsigned seed) {
     AttitudeSample s;
     s.t = 0.1 * i;
     s.q_I_B = rng.rotation();
-    s.bias = rng.gaussian(1e-5);
+    s.bias_B = rng.gaussian(1e-5);
     d.truth.push_back(s);
   }
   return d;

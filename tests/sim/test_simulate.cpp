@@ -478,7 +478,7 @@ TEST(SimulateGyro, ScaleFactorMisalignmentAndMountingAreApplied) {
   // Rounding: the mean rate is (α(t_k) − α(t_{k−1}))/Δt with |α| up to |ω|·120 s.
   for (const GyroSample& g : d.gyro) EXPECT_LT((g.omega_G - expected).norm(), 1e-13);
   // The true bias in truth.csv is the bias in B.
-  EXPECT_LT((*d.truth.back().bias - rotate(s.gyro.q_B_G, *s.gyro.initial_bias_G)).norm(), 1e-20);
+  EXPECT_LT((*d.truth.back().bias_B - rotate(s.gyro.q_B_G, *s.gyro.initial_bias_G)).norm(), 1e-20);
 }
 
 // ARW: the mean of white rate noise over Δt has variance σ_v²/Δt and is uncorrelated between
@@ -498,7 +498,7 @@ TEST(SimulateGyro, NoiseHasTheExactDiscreteStatistics) {
     std::vector<double> e, de, lag_products;
     for (std::size_t k = 1; k < d.gyro.size(); ++k) {
       for (int i = 0; i < 3; ++i) {
-        const double b0 = (*d.truth[k - 1].bias)[i], b1 = (*d.truth[k].bias)[i];
+        const double b0 = (*d.truth[k - 1].bias_B)[i], b1 = (*d.truth[k].bias_B)[i];
         e.push_back(d.gyro[k].omega_G[i] - 0.5 * (b0 + b1));  // true rate is zero
         de.push_back(b1 - b0);
       }
@@ -767,7 +767,7 @@ TEST(SimulateOutput, SameSeedSameBytesAndTheDatasetReadsBack) {
   ASSERT_EQ(r.truth.size(), da.truth.size());
   for (std::size_t k = 0; k < r.truth.size(); ++k) {
     ASSERT_EQ(r.truth[k].q_I_B, da.truth[k].q_I_B);
-    ASSERT_EQ(*r.truth[k].bias, *da.truth[k].bias);
+    ASSERT_EQ(*r.truth[k].bias_B, *da.truth[k].bias_B);
   }
   ASSERT_EQ(r.exposures.size(), da.exposures.size());
   for (std::size_t k = 0; k < r.exposures.size(); ++k) {

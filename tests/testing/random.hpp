@@ -14,7 +14,7 @@
 
 namespace hamilton::testing {
 
-/// Number of random points for property tests (the issue asks for at least 1000).
+/// Number of random points for property tests (at least 1000).
 inline constexpr int kRandomTrials = 1000;
 
 class Rng {

@@ -59,7 +59,7 @@ struct StarExposure {
 struct AttitudeSample {
   double t = 0.0;                             ///< [s] since the dataset epoch
   Quaternion q_I_B = Quaternion::identity();  ///< attitude of B in I
-  std::optional<Eigen::Vector3d> bias;        ///< gyro bias [rad/s], when known
+  std::optional<Eigen::Vector3d> bias_B;      ///< gyro bias, body frame [rad/s], when known
 };
 
 }  // namespace hamilton

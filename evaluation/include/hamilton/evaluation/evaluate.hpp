@@ -26,10 +26,10 @@ namespace hamilton::evaluation {
 /// One compared sample.
 struct EvaluationPoint {
   double t = 0.0;
-  Eigen::Vector3d dtheta = Eigen::Vector3d::Zero();     ///< attitude error, body frame [rad]
+  Eigen::Vector3d dtheta_B = Eigen::Vector3d::Zero();   ///< attitude error, body frame [rad]
   Eigen::Vector3d sigma_att = Eigen::Vector3d::Zero();  ///< the estimate's 1σ [rad]
-  std::optional<Eigen::Vector3d> bias_error;            ///< b_true − b_est [rad/s], when truth has bias
-  Eigen::Vector3d sigma_bias = Eigen::Vector3d::Zero(); ///< [rad/s]
+  std::optional<Eigen::Vector3d> bias_error_B;          ///< b_true − b_est [rad/s], when truth has bias
+  Eigen::Vector3d sigma_bias_B = Eigen::Vector3d::Zero(); ///< the estimate's 1σ of the bias [rad/s]
   double nees_att = 0.0;                                ///< δθᵀ P⁻¹ δθ (3 dof)
 };
 
