@@ -1,5 +1,5 @@
 // End-to-end time of `hamilton estimate` on the built-in full-day scenario: parse the dataset,
-// run the estimator, write the estimate file — exactly the program's pipeline (hamilton_app).
+// run the estimator, write the estimate file — exactly the program's pipeline (hamilton::app).
 //
 // Compared against: the target for the MEKF (a full day, 864,000 gyro samples at 10 Hz and
 // 86,400 exposures with up to 5 stars, end to end in under 2 s on this 2-core machine), and, in the

@@ -69,6 +69,13 @@ inline std::optional<double> next_increasing_t(csv::Reader& r, std::size_t rows,
   throw std::invalid_argument(fmt::format("{}: record {}: {}", writer, index, message));
 }
 
+/// The vector in the three columns `cols` of the current row, or nothing when the file lacks them
+/// (cols[0] empty; the readers set all three or none).
+inline std::optional<Eigen::Vector3d> optional_vector3(const csv::Reader& r, const std::optional<std::size_t> (&cols)[3]) {
+  if (!cols[0]) return std::nullopt;
+  return Eigen::Vector3d(r.number(*cols[0]), r.number(*cols[1]), r.number(*cols[2]));
+}
+
 inline bool finite3(const Eigen::Vector3d& v) { return std::isfinite(v.x()) && std::isfinite(v.y()) && std::isfinite(v.z()); }
 
 inline void check_quaternion(const std::string& writer, std::size_t index, const Quaternion& q) {

@@ -94,11 +94,7 @@ bool EstimateReader::next(EstimateRow& out) {
   }
   // Further columns are numbers, whether or not this reader returns them.
   for (std::size_t i = kEstimateColumns.size(); i < csv_.columns().size(); ++i) (void)csv_.number(i);
-  if (cov_col_[0]) {
-    out.cov_att_offdiag = Eigen::Vector3d(csv_.number(*cov_col_[0]), csv_.number(*cov_col_[1]), csv_.number(*cov_col_[2]));
-  } else {
-    out.cov_att_offdiag.reset();
-  }
+  out.cov_att_offdiag = detail::optional_vector3(csv_, cov_col_);
   last_t_ = *t;
   last_line_ = csv_.line();
   ++rows_;

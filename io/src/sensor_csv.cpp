@@ -288,11 +288,7 @@ bool TruthReader::next(AttitudeSample& out) {
   if (!t) return false;
   out.t = *t;
   out.q_I_B = read_quaternion(csv_, 1);
-  if (bias_col_[0]) {
-    out.bias_B = Eigen::Vector3d(csv_.number(*bias_col_[0]), csv_.number(*bias_col_[1]), csv_.number(*bias_col_[2]));
-  } else {
-    out.bias_B.reset();
-  }
+  out.bias_B = detail::optional_vector3(csv_, bias_col_);
   last_t_ = *t;
   last_line_ = csv_.line();
   ++rows_;

@@ -1,7 +1,7 @@
 // hamilton — the estimation pipeline behind `hamilton estimate`, `hamilton demo` and the accuracy
 // benchmark: a loaded dataset in, one estimate row per output time out, with the measurement log.
 //
-// Internal to the program (library target hamilton_app, not installed): library users call the
+// Internal to the program (library target hamilton::app in app/, not installed): library users call the
 // estimators directly (mekf.hpp, smoother.hpp, batch/solver.hpp); this file only fixes the choices
 // the command line makes for them, so that the CLI, the demo and the benchmarks run the same code.
 //
