@@ -25,7 +25,7 @@ double seconds_apart(const hamilton::sky::JulianDate& a, const hamilton::sky::Ju
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   const std::string text(reinterpret_cast<const char*>(data), size);
-  std::optional<hamilton::sky::JulianDate> iso, io::ccsds;
+  std::optional<hamilton::sky::JulianDate> iso, ccsds;
   try {
     iso = hamilton::sky::Instant::from_utc_iso(text).tt();
   } catch (const hamilton::sky::TimeError&) {
@@ -36,6 +36,6 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   } catch (const std::invalid_argument&) {
   }
   const double tolerance = 1e-5;  // [s]
-  if (iso && io::ccsds && !(std::abs(seconds_apart(*iso, *io::ccsds)) <= tolerance)) __builtin_trap();
+  if (iso && ccsds && !(std::abs(seconds_apart(*iso, *ccsds)) <= tolerance)) __builtin_trap();
   return 0;
 }
