@@ -32,11 +32,13 @@ constexpr NameTable<OutputTimes> kOutputTimesNames = {{OutputTimes::exposures, "
 
 template <class E>
 E parse_name(std::string_view name, NameTable<E> names, const char* what) {
-  std::string expected;
-  std::size_t i = 0;
   for (const auto& [value, text] : names) {
     if (name == text) return value;
-    expected += (i == 0 ? "" : i + 1 == names.size() ? " or " : ", ") + std::string(text);
+  }
+  std::string expected;
+  std::size_t i = 0;
+  for (const auto& entry : names) {
+    expected += (i == 0 ? "" : i + 1 == names.size() ? " or " : ", ") + std::string(entry.second);
     ++i;
   }
   throw std::invalid_argument(fmt::format("unknown {} '{}' (expected {})", what, name, expected));
