@@ -2,6 +2,7 @@
 #include <hamilton/app/pipeline.hpp>
 #include <hamilton/app/progress.hpp>
 
+#include <hamilton/io/csv.hpp>
 #include <hamilton/io/dataset.hpp>
 #include <hamilton/core/input_error.hpp>
 
@@ -21,22 +22,24 @@ namespace hamilton::cli {
 
 namespace {
 
-// CLI11's PositiveNumber and NonNegativeNumber let "nan" through (every comparison with NaN is
-// false); these reject it as bad usage, before any dataset is read.
-const CLI::Validator kFinitePositive(
-    [](const std::string& text) -> std::string {
-      double x = 0.0;
-      if (!CLI::detail::lexical_cast(text, x) || !std::isfinite(x) || !(x > 0.0)) return "must be a finite number > 0";
-      return {};
-    },
-    "POSITIVE");
-const CLI::Validator kFiniteNonNegative(
-    [](const std::string& text) -> std::string {
-      double x = 0.0;
-      if (!CLI::detail::lexical_cast(text, x) || !std::isfinite(x) || !(x >= 0.0)) return "must be a finite number >= 0";
-      return {};
-    },
-    "NONNEGATIVE");
+// Numbers are read as the data files read them (io::csv::parse_number: decimal only, no hex, no
+// "nan"/"inf", the whole text), so that "0x10" is not silently 16. CLI11's own PositiveNumber also
+// lets "nan" through (every comparison with NaN is false).
+CLI::Validator number_validator(bool (*ok)(double), const char* requirement, const char* name) {
+  return CLI::Validator(
+      [ok, requirement](const std::string& text) -> std::string {
+        double x = 0.0;
+        if (io::csv::parse_number(text, x) != io::csv::NumberError::none || !ok(x)) return requirement;
+        return {};
+      },
+      name);
+}
+const CLI::Validator kFinitePositive =
+    number_validator([](double x) { return x > 0.0; }, "must be a decimal number > 0", "POSITIVE");
+const CLI::Validator kFiniteNonNegative =
+    number_validator([](double x) { return x >= 0.0; }, "must be a decimal number >= 0", "NONNEGATIVE");
+const CLI::Validator kEditSigma = number_validator([](double x) { return x == 0.0 || x >= 1.0; },
+                                                   "must be 0 (no editing) or a decimal number >= 1", "K");
 
 struct EstimateCliOptions {
   std::vector<std::string> datasets;
@@ -54,6 +57,7 @@ struct EstimateCliOptions {
   bool no_gating = !estimate.mekf.gating;
   bool quiet = false;
   bool json = false;
+  bool accept_poor_fit = false;
 };
 
 struct Job {
@@ -162,6 +166,21 @@ int run_estimate(const EstimateCliOptions& c) {
   }
   if (!c.out_dir.empty()) std::filesystem::create_directories(c.out_dir);
 
+  // Every option is checked before any dataset is read: a bad combination is bad usage (exit 2).
+  if (c.method == "batch") {
+    const batch::BatchOptions& b = c.estimate.batch;
+    if (b.window_seconds != 0.0 && !(b.window_seconds > b.window_overlap_seconds)) {
+      fmt::print(stderr, "hamilton estimate: error: --window {} must be 0 (one window) or longer than --overlap {}\n",
+                 b.window_seconds, b.window_overlap_seconds);
+      return 2;
+    }
+    try {
+      batch::validate_options(b);
+    } catch (const std::invalid_argument& e) {
+      fmt::print(stderr, "hamilton estimate: error: {}\n", e.what());
+      return 2;
+    }
+  }
   app::EstimateOptions options = c.estimate;
   options.method = app::parse_method(c.method);
   options.at = app::parse_output_times(c.at);
@@ -172,15 +191,26 @@ int run_estimate(const EstimateCliOptions& c) {
   Progress progress(!c.quiet && !c.json);
   std::vector<Outcome> outcomes;
   std::size_t failed = 0;
+  std::size_t untrusted = 0;
   for (const Job& job : jobs) {
     outcomes.push_back(run_one(job, options, format, c.residuals, progress));
     const Outcome& o = outcomes.back();
+    // One line per failure or distrusted estimate on stderr, whatever the output mode (also under
+    // --quiet and --json), so that the logs of fan-out runs show it.
     if (!o.ok) {
       ++failed;
-      // One line per failure on stderr, whatever the output mode, so that logs of fan-out runs show it.
       fmt::print(stderr, "hamilton estimate: error: {}: {}\n", o.dataset, o.error);
+    } else if (!o.result.distrust.empty()) {
+      ++untrusted;
+      std::string reasons;
+      for (const std::string& r : o.result.distrust) reasons += (reasons.empty() ? "" : "; ") + r;
+      fmt::print(stderr, "hamilton estimate: {}: {}: estimate written to {} but not trustworthy: {}\n",
+                 c.accept_poor_fit ? "warning" : "error", o.dataset, o.out, reasons);
     }
   }
+  // Schema: docs/cli-json.md ("ok" is false for a failed run and for a distrusted estimate unless
+  // --accept-poor-fit).
+  const auto trusted = [&](const Outcome& o) { return o.ok && (o.result.distrust.empty() || c.accept_poor_fit); };
 
   if (c.json) {
     // Schema: docs/cli-json.md, "estimate".
@@ -190,12 +220,13 @@ int run_estimate(const EstimateCliOptions& c) {
     j["at"] = c.at;
     j["format"] = c.format;
     j["failed"] = failed;
+    j["untrustworthy"] = untrusted;
     nlohmann::json list = nlohmann::json::array();
     for (const Outcome& o : outcomes) {
       nlohmann::json d;
       d["dataset"] = o.dataset;
       d["out"] = o.out;
-      d["ok"] = o.ok;
+      d["ok"] = trusted(o);
       if (!o.ok) {
         d["error"] = o.error;
       } else {
@@ -204,6 +235,12 @@ int run_estimate(const EstimateCliOptions& c) {
         d["stars_rejected"] = o.result.stars_rejected;
         d["reinitializations"] = o.result.reinitializations;
         d["summary"] = o.result.solver_summary;
+        d["fit"] = {{"stars", o.result.fit.stars},
+                    {"normalized_rms", o.result.fit.normalized_rms},
+                    {"limit_rms", o.result.fit.limit_rms},
+                    {"tested", o.result.fit.tested},
+                    {"rejected", o.result.fit.rejected}};
+        d["distrust"] = o.result.distrust;
         d["read_seconds"] = o.read_seconds;
         d["estimate_seconds"] = o.result.estimate_seconds;
         d["write_seconds"] = o.write_seconds;
@@ -215,16 +252,20 @@ int run_estimate(const EstimateCliOptions& c) {
   } else if (!c.quiet || several) {
     for (const Outcome& o : outcomes) {
       if (o.ok) {
-        fmt::print("{}: {} → {}: {} rows; {}; read {:.2f} s, {} {:.2f} s, write {:.2f} s\n", o.dataset, c.method, o.out,
+        fmt::print("{}: {} → {}: {} rows; {}; read {:.2f} s, {} {:.2f} s, write {:.2f} s{}\n", o.dataset, c.method, o.out,
                    o.result.rows.size(), o.result.solver_summary, o.read_seconds, c.method,
-                   o.result.estimate_seconds, o.write_seconds);
+                   o.result.estimate_seconds, o.write_seconds, o.result.distrust.empty() ? "" : "; NOT TRUSTWORTHY");
       } else {
         fmt::print("{}: FAILED: {}\n", o.dataset, o.error);
       }
     }
-    if (several) fmt::print("{} datasets, {} ok, {} failed\n", outcomes.size(), outcomes.size() - failed, failed);
+    if (several) {
+      fmt::print("{} datasets, {} ok, {} not trustworthy, {} failed\n", outcomes.size(),
+                 outcomes.size() - failed - untrusted, untrusted, failed);
+    }
   }
-  return failed == 0 ? 0 : 1;
+  if (failed > 0) return 1;
+  return untrusted > 0 && !c.accept_poor_fit ? 3 : 0;
 }
 
 }  // namespace
@@ -255,7 +296,7 @@ void add_estimate(CLI::App& app, Registry& registry) {
       ->check(kFinitePositive)
       ->capture_default_str();
   sub->add_option("--edit-sigma", o->estimate.batch.edit_sigma, "Batch: sigma-editing threshold k (0 = off)")
-      ->check(kFiniteNonNegative)
+      ->check(kEditSigma)
       ->capture_default_str();
   sub->add_option("--window", o->estimate.batch.window_seconds, "Batch: window length [s] for longer data (0 = one window)")
       ->check(kFiniteNonNegative)
@@ -267,6 +308,8 @@ void add_estimate(CLI::App& app, Registry& registry) {
                   "Batch: one gyro-bias block per segment of this length [s] (0 = one per exposure epoch)")
       ->check(kFiniteNonNegative)
       ->capture_default_str();
+  sub->add_flag("--accept-poor-fit", o->accept_poor_fit,
+                "Exit 0 even when an estimate is not trustworthy (it is still reported on stderr)");
   sub->add_flag("--quiet", o->quiet, "No progress and no summary (errors are still printed)");
   sub->add_flag("--json", o->json, "Print the summary as JSON (docs/cli-json.md)");
   sub->footer(
@@ -275,7 +318,10 @@ void add_estimate(CLI::App& app, Registry& registry) {
       "  hamilton estimate run1 --method smoother --out run1/smoothed.csv\n"
       "  hamilton evaluate run1 run1/smoothed.csv\n"
       "  hamilton estimate day1 day2 day3 --method batch --out-dir results\n\n"
-      "Exit codes: 0 every dataset succeeded, 1 at least one failed (each reported), 2 bad usage.");
+      "Exit codes: 0 every dataset succeeded, 1 at least one failed (each reported), 2 bad usage,\n"
+      "3 every estimate was written but at least one is not trustworthy (the fit test failed, the solve\n"
+      "did not converge, or a sensor fault was detected; see docs/estimators.md; --accept-poor-fit\n"
+      "gives 0)."),
   registry[sub] = [o] { return run_estimate(*o); };
 }
 

@@ -7,6 +7,7 @@
 #include <fmt/core.h>
 
 #include <algorithm>
+#include <charconv>
 #include <cstdint>
 #include <filesystem>
 #include <optional>
@@ -91,7 +92,19 @@ void add_simulate(CLI::App& app, Registry& registry) {
   CLI::App* sub = app.add_subcommand("simulate", "Simulate gyro and star-tracker data into a dataset directory");
   sub->add_option("SCENARIO", opts->scenario, "Built-in scenario name (see --list) or a scenario JSON file");
   sub->add_option("--out,-o", opts->out, "Dataset directory to write (created if missing)");
-  sub->add_option("--seed", opts->seed, "Random seed (same seed, same files)")->capture_default_str();
+  sub->add_option("--seed", opts->seed, "Random seed, 0 to 2^64-1 in decimal (same seed, same files)")
+      ->check(CLI::Validator(
+          [](const std::string& text) -> std::string {
+            // CLI11 would turn "-1" into 2^64-1 and saturate out-of-range values; a seed must be
+            // exactly the number written.
+            std::uint64_t v = 0;
+            const char* end = text.data() + text.size();
+            const auto [ptr, ec] = std::from_chars(text.data(), end, v, 10);
+            if (text.empty() || ec != std::errc() || ptr != end) return "must be a decimal integer from 0 to 2^64-1";
+            return {};
+          },
+          "SEED"))
+      ->capture_default_str();
   sub->add_option("--catalog", opts->catalog,
                   "Star catalog file (default: $HAMILTON_CATALOG or data/catalog/stars.dat)");
   sub->add_flag("--list", opts->list, "List the built-in scenarios and exit");

@@ -132,6 +132,14 @@ void collect_records(const MekfEpoch& e, const io::DatasetInfo& info, EstimateRe
     if (m.kind != MeasurementKind::star) continue;
     const bool rejected = is_rejection(m.verdict);
     ++(rejected ? result.stars_rejected : result.stars_used);
+    // The fit test counts the stars whose innovation was tested against the model.
+    const bool gated = m.verdict == Verdict::rejected_star_gate || m.verdict == Verdict::rejected_exposure_gate;
+    if (m.verdict == Verdict::accepted || gated) ++result.fit.tested;
+    if (gated) ++result.fit.rejected;
+    if (m.verdict == Verdict::accepted) {
+      ++result.fit.stars;
+      result.fit.chi2 += m.nis;
+    }
     if (!keep) continue;
     StarVerdict s;
     s.t = m.t;
@@ -197,9 +205,11 @@ EstimateResult run_filter_or_smoother(const io::Dataset& data, const EstimateOpt
     }
     if (progress) progress("smoothing", 1.0);
   }
-  result.solver_summary = fmt::format("{} measurement epochs, {} stars used, {} rejected, {} re-initializations",
-                                      measurement_epochs, result.stars_used, result.stars_rejected,
-                                      result.reinitializations);
+  result.distrust = assess_fit(result.fit);
+  result.solver_summary = fmt::format(
+      "{} measurement epochs, {} stars used, {} rejected, {} re-initializations, normalized NIS RMS {:.3f}",
+      measurement_epochs, result.stars_used, result.stars_rejected, result.reinitializations,
+      result.fit.normalized_rms);
   return result;
 }
 

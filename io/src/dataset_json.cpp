@@ -73,14 +73,16 @@ class Checker {
     expect(n, json::value_t::number_float, "a number");
     return n.value->get<double>();
   }
-  double number_at_least_zero(const Node& n) const {
+  // A value in [lo, hi] [unit]; with zero_allowed also exactly 0. The message states the range
+  // and the reason (`why`), so that a user with an unusual sensor knows what the limit protects.
+  double number_in_range(const Node& n, double lo, double hi, const char* unit, bool zero_allowed,
+                         const char* why) const {
     const double v = number(n);
-    if (!(v >= 0.0)) fail(n, fmt::format("must be >= 0, found {}", v));
-    return v;
-  }
-  double number_positive(const Node& n) const {
-    const double v = number(n);
-    if (!(v > 0.0)) fail(n, fmt::format("must be > 0, found {}", v));
+    if (zero_allowed && v == 0.0) return v;
+    if (!(v >= lo && v <= hi)) {
+      fail(n, fmt::format("must be {}in [{:g}, {:g}] {} ({}), found {}", zero_allowed ? "0 or " : "", lo, hi, unit,
+                          why, v));
+    }
     return v;
   }
   Quaternion quaternion(const Node& n) const {
@@ -163,9 +165,16 @@ DatasetInfo check_document(const json& root, const Checker& c) {
   info.gyro_file = c.file_name(gyro_file);
   files.emplace_back(info.gyro_file, gyro_file);
   if (const auto q = c.find(gyro, "q_body_sensor")) info.gyro.q_B_G = c.quaternion(*q);
-  info.gyro.arw = c.number_at_least_zero(c.get(gyro, "arw"));
-  info.gyro.rrw = c.number_at_least_zero(c.get(gyro, "rrw"));
-  if (const auto b = c.find(gyro, "bias_sigma")) info.gyro.bias_sigma = c.number_at_least_zero(*b);
+  info.gyro.arw = c.number_in_range(c.get(gyro, "arw"), kMinArw, kMaxArw, "rad/s^0.5", false,
+                                    "a noiseless gyro would make the gyro constraints infinitely stiff");
+  info.gyro.rrw = c.number_in_range(c.get(gyro, "rrw"), kMinRrw, kMaxRrw, "rad/s^1.5", true,
+                                    "0 means a constant bias");
+  if (const auto b = c.find(gyro, "bias_sigma")) {
+    info.gyro.bias_sigma =
+        c.number_in_range(*b, kMinBiasSigma, kMaxBiasSigma, "rad/s", false,
+                          "the bias is always estimated; for a calibrated gyro give its residual bias "
+                          "uncertainty, e.g. 1e-7 rad/s = 0.02 deg/h");
+  }
 
   const Node trackers = c.get(doc, "star_trackers");
   c.expect(trackers, json::value_t::array, "an array");
@@ -186,7 +195,8 @@ DatasetInfo check_document(const json& root, const Checker& c) {
       }
     }
     tracker.q_B_S = c.quaternion(c.get(t, "q_body_sensor"));
-    tracker.sigma = c.number_positive(c.get(t, "sigma"));
+    tracker.sigma = c.number_in_range(c.get(t, "sigma"), kMinStarSigma, kMaxStarSigma, "rad", false,
+                                      "20 microarcseconds to 5.7 deg");
     info.trackers.push_back(std::move(tracker));
   }
 

@@ -71,7 +71,14 @@ bool GyroReader::next(GyroSample& out) {
   const std::optional<double> t = next_increasing_t(csv_, rows_, last_t_, last_line_, /*rows_required=*/true);
   if (!t) return false;
   out.t = *t;
-  out.omega_G = Eigen::Vector3d(csv_.number(1), csv_.number(2), csv_.number(3));
+  for (std::size_t c = 1; c <= 3; ++c) {
+    const double w = csv_.number(c);
+    if (!(std::abs(w) <= kMaxGyroRate)) {
+      csv_.fail(c, fmt::format("rate {} rad/s is beyond any gyro's range (|w| <= {:g} rad/s): a corrupted row?", w,
+                               kMaxGyroRate));
+    }
+    out.omega_G[static_cast<Eigen::Index>(c - 1)] = w;
+  }
   last_t_ = *t;
   last_line_ = csv_.line();
   ++rows_;
@@ -85,6 +92,9 @@ GyroWriter::GyroWriter(const std::filesystem::path& file) : file_(file) {
 void GyroWriter::write(const GyroSample& s) {
   check_time("GyroWriter", rows_, s.t, last_t_, /*strictly=*/true);
   if (!finite3(s.omega_G)) bad_data("GyroWriter", rows_, "rate is not finite");
+  if (!(s.omega_G.cwiseAbs().maxCoeff() <= kMaxGyroRate)) {
+    bad_data("GyroWriter", rows_, fmt::format("rate beyond |w| <= {:g} rad/s", kMaxGyroRate));
+  }
   CsvRowWriter row(file_, buf_);
   row.append(s.t);
   row.append(s.omega_G);
@@ -147,7 +157,9 @@ void StarReader::parse_row() {
   pending_star_.r_I = read_unit_vector(csv_, 5, "r");
   if (sigma_col_) {
     const double sigma = csv_.number(*sigma_col_);
-    if (!(sigma > 0.0)) csv_.fail(*sigma_col_, fmt::format("sigma must be > 0, found {}", sigma));
+    if (!(sigma >= kMinStarSigma && sigma <= kMaxStarSigma)) {
+      csv_.fail(*sigma_col_, fmt::format("sigma must be in [{:g}, {:g}] rad, found {}", kMinStarSigma, kMaxStarSigma, sigma));
+    }
     pending_star_.sigma = sigma;
   } else {
     pending_star_.sigma = tracker_sigma_[it->second];
@@ -234,7 +246,9 @@ void StarWriter::write(const StarExposure& e) {
   for (const StarObservation& s : e.stars) {
     check_unit_vector(w, rows_, s.b_S, "b");
     check_unit_vector(w, rows_, s.r_I, "r");
-    if (!(s.sigma > 0.0) || !std::isfinite(s.sigma)) bad_data(w, rows_, fmt::format("sigma {} is not > 0", s.sigma));
+    if (!(s.sigma >= kMinStarSigma && s.sigma <= kMaxStarSigma)) {
+      bad_data(w, rows_, fmt::format("sigma {} is outside [{:g}, {:g}] rad", s.sigma, kMinStarSigma, kMaxStarSigma));
+    }
     if (!columns_.sigma && s.sigma != tracker.sigma) {
       bad_data(w, rows_, "sigma differs from the tracker's default but the file has no sigma column");
     }

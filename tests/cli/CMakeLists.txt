@@ -99,6 +99,13 @@ hamilton_simulate_test(cli.simulate.bad_json 1 "bad\\.json:3: duraton: unknown k
                        --out ${HAMILTON_SIM_DIR}/x)
 hamilton_simulate_test(cli.simulate.missing_out 2 "--out DIR is required" default)
 hamilton_simulate_test(cli.simulate.bad_seed 2 "--seed" default --out ${HAMILTON_SIM_DIR}/x --seed abc)
+# A seed is exactly the decimal number written: -1 used to become 2^64-1, and out-of-range values saturated.
+hamilton_simulate_test(cli.simulate.negative_seed 2 "--seed: must be a decimal integer from 0 to 2\\^64-1" default
+                       --out ${HAMILTON_SIM_DIR}/x --seed -1)
+hamilton_simulate_test(cli.simulate.seed_out_of_range 2 "--seed: must be a decimal integer" default
+                       --out ${HAMILTON_SIM_DIR}/x --seed 18446744073709551616)
+hamilton_simulate_test(cli.simulate.hex_seed 2 "--seed: must be a decimal integer" default
+                       --out ${HAMILTON_SIM_DIR}/x --seed 0x10)
 # Same seed, same bytes; a scenario printed as JSON is accepted back (its values agree with the
 # built-in's to rounding: degrees in the file).
 add_test(NAME cli.simulate.deterministic_and_json_round_trip

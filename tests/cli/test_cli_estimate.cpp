@@ -323,7 +323,7 @@ TEST_F(EstimateCli, SeveralDatasetsAndAManifestWithOneFailureReportEachAndExitOn
   // The same on the command line, with the text summary.
   const CliRun t = hamilton("estimate " + q(data_) + " " + q(bad) + " --out-dir " + q(tmp.path / "out2"));
   EXPECT_EQ(t.code, 1);
-  EXPECT_NE(t.output.find("2 datasets, 1 ok, 1 failed"), std::string::npos) << t.output;
+  EXPECT_NE(t.output.find("2 datasets, 1 ok, 0 not trustworthy, 1 failed"), std::string::npos) << t.output;
   EXPECT_NE(t.output.find("gyro.csv:"), std::string::npos) << t.output;
 }
 
@@ -337,11 +337,22 @@ TEST_F(EstimateCli, BadInputAndBadUsageGiveClearErrorsAndLeaveNoFile) {
   EXPECT_EQ(hamilton("estimate " + q(data_) + " " + q(data_) + " --out " + q(out)).code, 2);
   EXPECT_EQ(hamilton("estimate --out " + q(out)).code, 2);
   // Numbers that are not finite, or out of range, are bad usage too (CLI11's own checks pass NaN).
+  // Numbers are read as the data files read them: decimal only (0x10 is not 16).
   for (const char* bad_number : {"--bias-segment nan", "--bias-segment -1", "--loss-scale nan", "--loss-scale 0",
-                                 "--window inf", "--edit-sigma nan", "--overlap -5"}) {
+                                 "--window inf", "--edit-sigma nan", "--overlap -5", "--loss-scale 0x10",
+                                 "--edit-sigma 0.5", "--window 1e3x"}) {
     const CliRun r = hamilton("estimate " + q(data_) + " --method batch " + bad_number + " --out " + q(out));
     EXPECT_EQ(r.code, 2) << bad_number << ": " << r.output;
-    EXPECT_NE(r.output.find("must be a finite number"), std::string::npos) << bad_number << ": " << r.output;
+    EXPECT_NE(r.output.find("must be "), std::string::npos) << bad_number << ": " << r.output;
+    EXPECT_NE(r.output.find("decimal number"), std::string::npos) << bad_number << ": " << r.output;
+  }
+  // Option combinations are checked before any data is read: a dataset that does not exist still
+  // gives exit 2 for the options, not 1 for the dataset.
+  {
+    const CliRun r = hamilton("estimate " + q(tmp.path / "nowhere") + " --method batch --window 60 --out " + q(out));
+    EXPECT_EQ(r.code, 2) << r.output;
+    EXPECT_NE(r.output.find("--window 60 must be 0 (one window) or longer than --overlap 600"), std::string::npos)
+        << r.output;
   }
   EXPECT_FALSE(fs::exists(out));
   // Bad input: exit 1, FILE:LINE message, no output file.
@@ -369,6 +380,53 @@ TEST_F(EstimateCli, BadInputAndBadUsageGiveClearErrorsAndLeaveNoFile) {
   std::stringstream content;
   content << in.rdbuf();
   EXPECT_EQ(content.str(), "previous\n");
+}
+
+// A dataset.json whose star σ is 580 times too small (5e-8 rad declared, 2.9e-5 rad simulated): every
+// method writes its estimate, but none may exit 0 with it (it used to: "NOT CONVERGED" with "ok": true,
+// and a star RMS of 5481).
+TEST_F(EstimateCli, AnEstimateTheModelRejectsExitsThreeWithItsReasons) {
+  TempDir tmp("poor");
+  const fs::path bad = tmp.path / "bad";
+  fs::copy(data_, bad, fs::copy_options::recursive);
+  {
+    std::ifstream in(bad / "dataset.json");
+    std::stringstream text;
+    text << in.rdbuf();
+    nlohmann::json j = nlohmann::json::parse(text.str());
+    for (auto& t : j["star_trackers"]) t["sigma"] = 5e-8;
+    std::ofstream(bad / "dataset.json") << j.dump(2);
+  }
+  for (const char* method : {"mekf", "batch"}) {
+    const fs::path out = tmp.path / (std::string(method) + ".csv");
+    // --quiet silences the summary, not the distrust.
+    const CliRun r = hamilton("estimate " + q(bad) + " --method " + method + " --window 0 --quiet --out " + q(out));
+    EXPECT_EQ(r.code, 3) << method << ": " << r.output;
+    EXPECT_TRUE(fs::exists(out)) << method;  // the estimate is still written
+    EXPECT_NE(r.output.find("but not trustworthy"), std::string::npos) << method << ": " << r.output;
+    EXPECT_NE(r.output.find("the residuals do not fit the model"), std::string::npos) << method << ": " << r.output;
+  }
+  const CliRun j = hamilton("estimate " + q(bad) + " --method smoother --json --out " + q(tmp.path / "s.csv"), true);
+  EXPECT_EQ(j.code, 3) << j.output;
+  const nlohmann::json doc = nlohmann::json::parse(j.out);
+  EXPECT_EQ(doc["untrustworthy"], 1);
+  EXPECT_FALSE(doc["datasets"][0]["ok"].get<bool>());
+  EXPECT_FALSE(doc["datasets"][0]["distrust"].empty());
+  EXPECT_GT(doc["datasets"][0]["fit"]["normalized_rms"].get<double>(), doc["datasets"][0]["fit"]["limit_rms"].get<double>());
+  // --accept-poor-fit: exit 0 for a user who wants the file anyway, still with the warning.
+  const CliRun a = hamilton("estimate " + q(bad) + " --accept-poor-fit --quiet --out " + q(tmp.path / "a.csv"));
+  EXPECT_EQ(a.code, 0) << a.output;
+  EXPECT_NE(a.output.find("warning"), std::string::npos) << a.output;
+  // The clean dataset passes the same test with every method (no false alarm; its normalized RMS
+  // is within a few percent of 1, the theory's value).
+  for (const char* method : {"mekf", "batch"}) {
+    const CliRun c = hamilton("estimate " + q(data_) + " --method " + method + " --json --out " +
+                              q(tmp.path / (std::string("clean-") + method + ".csv")), true);
+    EXPECT_EQ(c.code, 0) << method << ": " << c.output;
+    const nlohmann::json cj = nlohmann::json::parse(c.out);
+    EXPECT_NEAR(cj["datasets"][0]["fit"]["normalized_rms"].get<double>(), 1.0, 0.05) << method;
+    EXPECT_TRUE(cj["datasets"][0]["distrust"].empty()) << method;
+  }
 }
 
 TEST_F(EstimateCli, HelpShowsAnExample) {

@@ -345,8 +345,10 @@ TEST(Gyro, RoundTripIsBitExact) {
     // Adjacent doubles (one ulp apart) must stay distinct and increasing through the text form.
     t = (i % 3 == 0) ? std::nextafter(t, 1e300) : t + std::ldexp(1.0, static_cast<int>(gen() % 30) - 10);
     s.t = t;
-    s.omega_G = Eigen::Vector3d(random_finite(gen), random_finite(gen), random_finite(gen));
-    if (i == 1) s.omega_G = Eigen::Vector3d(-0.0, 5e-324, -std::numeric_limits<double>::max());
+    // Any bit pattern inside the rates the reader accepts (|w| ≤ kMaxGyroRate), and its ends.
+    s.omega_G = Eigen::Vector3d(std::fmod(random_finite(gen), kMaxGyroRate), std::fmod(random_finite(gen), kMaxGyroRate),
+                                std::fmod(random_finite(gen), kMaxGyroRate));
+    if (i == 1) s.omega_G = Eigen::Vector3d(-0.0, 5e-324, -kMaxGyroRate);
     samples.push_back(s);
   }
   GyroWriter w(dir / "gyro.csv");
@@ -394,6 +396,12 @@ TEST(Gyro, BadInput) {
                         "column 't': time not increasing"));
   EXPECT_TRUE(FailsWith([&] { read_gyro(h + "0,1,2,3\n1,1,2,3"); }, "gyro.csv:3: ", "truncated last line"));
   EXPECT_TRUE(FailsWith([&] { read_gyro(h + "0,1,,3\n"); }, "gyro.csv:2: ", "column 'wy': empty field"));
+  // A rate no gyro can measure is a corrupted row, reported where it is (it used to surface as
+  // "quaternion cannot be normalized" deep in the filter). The limit itself is accepted.
+  EXPECT_TRUE(FailsWith([&] { read_gyro(h + "0,1,2,3\n1,1e300,2,3\n"); }, "gyro.csv:3: ",
+                        "column 'wx': rate 1e+300 rad/s is beyond any gyro's range"));
+  EXPECT_TRUE(FailsWith([&] { read_gyro(h + "0,0,0,-100.5\n"); }, "gyro.csv:2: ", "column 'wz': rate -100.5 rad/s"));
+  EXPECT_EQ(read_gyro(h + "0,100,-100,0\n").size(), 1u);
   TempDir dir;
   EXPECT_TRUE(FailsWith([&] { GyroReader r(dir / "gyro.csv"); }, (dir / "gyro.csv").string() + ": ",
                         "file not found"));
@@ -499,9 +507,14 @@ TEST(Stars, BadInput) {
                         "truncated last line"));
   const std::string hs = "t,tracker,bx,by,bz,rx,ry,rz,sigma\n";
   EXPECT_TRUE(FailsWith([&] { read_stars(hs + "1,st1,0,0,1,0,0,1,0\n"); }, "stars.csv:2: ",
-                        "column 'sigma': sigma must be > 0"));
+                        "column 'sigma': sigma must be in [1e-10, 0.1] rad, found 0"));
   EXPECT_TRUE(FailsWith([&] { read_stars(hs + "1,st1,0,0,1,0,0,1,-1e-5\n"); }, "stars.csv:2: ",
-                        "column 'sigma': sigma must be > 0"));
+                        "column 'sigma': sigma must be in [1e-10, 0.1] rad"));
+  // A σ whose square underflows (it used to make a singular covariance and a silently dropped
+  // exposure), and one of a radian.
+  EXPECT_TRUE(FailsWith([&] { read_stars(hs + "1,st1,0,0,1,0,0,1,1e-300\n"); }, "stars.csv:2: ",
+                        "column 'sigma': sigma must be in [1e-10, 0.1] rad, found 1e-300"));
+  EXPECT_TRUE(FailsWith([&] { read_stars(hs + "1,st1,0,0,1,0,0,1,1\n"); }, "stars.csv:2: ", "found 1"));
   EXPECT_TRUE(FailsWith([&] { read_stars(hs + "1,st1,0,0,1,0,0,1,\n"); }, "stars.csv:2: ",
                         "column 'sigma': empty field"));
 }
@@ -810,7 +823,7 @@ TEST(DatasetJson, FormatThenParseIsExact) {
   Rng rng(1);
   info.gyro.q_B_G = rng.rotation();
   info.trackers[0].q_B_S = rng.rotation();
-  info.gyro.arw = 0.1 + 0.2;  // needs all 17 digits
+  info.gyro.arw = (0.1 + 0.2) * 1e-5;  // needs all 17 digits
   const DatasetInfo back = parse_dataset_info(format_dataset_info(info));
   EXPECT_EQ(back.name, info.name);
   EXPECT_EQ(back.epoch, info.epoch);
@@ -848,12 +861,24 @@ TEST(DatasetJson, BadContentNamesTheLine) {
   EXPECT_TRUE(fails(replaced(j, "\"hamilton-dataset/1\"", "1"), "dataset.json:2: ", "format: expected a string"));
   EXPECT_TRUE(fails(replaced(j, "    \"arw\": 3.1623e-7,\n", ""), "dataset.json:6: ", "gyro: missing key 'arw'"));
   EXPECT_TRUE(fails(replaced(j, "3.1623e-7", "\"3e-7\""), "dataset.json:9: ", "gyro.arw: expected a number, found a string"));
-  EXPECT_TRUE(fails(replaced(j, "3.1623e-7", "-3.1623e-7"), "dataset.json:9: ", "gyro.arw: must be >= 0"));
-  EXPECT_TRUE(fails(replaced(j, "3.1623e-10", "-1"), "dataset.json:10: ", "gyro.rrw: must be >= 0"));
-  EXPECT_TRUE(fails(replaced(j, "4.8e-6", "-4.8e-6"), "dataset.json:11: ", "gyro.bias_sigma: must be >= 0"));
+  EXPECT_TRUE(fails(replaced(j, "3.1623e-7", "-3.1623e-7"), "dataset.json:9: ",
+                    "gyro.arw: must be in [1e-12, 0.1] rad/s^0.5"));
+  EXPECT_TRUE(fails(replaced(j, "3.1623e-10", "-1"), "dataset.json:10: ", "gyro.rrw: must be 0 or in [1e-16, 0.01]"));
+  EXPECT_TRUE(fails(replaced(j, "4.8e-6", "-4.8e-6"), "dataset.json:11: ", "gyro.bias_sigma: must be in [1e-12, 1]"));
   EXPECT_TRUE(fails(replaced(j, "\"sigma\": 2.9e-5", "\"sigma\": -2.9e-5"), "dataset.json:14: ",
-                    "star_trackers[0].sigma: must be > 0"));
-  EXPECT_TRUE(fails(replaced(j, "\"sigma\": 2.9e-5", "\"sigma\": 0"), "dataset.json:14: ", "must be > 0"));
+                    "star_trackers[0].sigma: must be in [1e-10, 0.1] rad"));
+  EXPECT_TRUE(fails(replaced(j, "\"sigma\": 2.9e-5", "\"sigma\": 0"), "dataset.json:14: ", "found 0"));
+  // Values whose derived quantities are not normal doubles: σ² underflows, arw² · Δt overflows. Both
+  // used to fail far from their key (a silently dropped exposure; "EstimateWriter: record 1").
+  EXPECT_TRUE(fails(replaced(j, "\"sigma\": 2.9e-5", "\"sigma\": 1e-300"), "dataset.json:14: ",
+                    "star_trackers[0].sigma: must be in [1e-10, 0.1] rad (20 microarcseconds to 5.7 deg), found 1e-300"));
+  EXPECT_TRUE(fails(replaced(j, "3.1623e-7", "1e308"), "dataset.json:9: ", "gyro.arw: must be in [1e-12, 0.1]"));
+  EXPECT_TRUE(fails(replaced(j, "3.1623e-7", "0"), "dataset.json:9: ", "a noiseless gyro"));
+  // bias_sigma 0 (a "known" bias) is reported at its key, with what to give instead.
+  EXPECT_TRUE(fails(replaced(j, "4.8e-6", "0"), "dataset.json:11: ",
+                    "gyro.bias_sigma: must be in [1e-12, 1] rad/s (the bias is always estimated"));
+  // rrw = 0 declares a constant bias and is valid.
+  EXPECT_EQ(parse_dataset_info(replaced(j, "3.1623e-10", "0")).gyro.rrw, 0.0);
   EXPECT_TRUE(fails(replaced(j, "[0, 0, 0, 1],\n    \"arw\"", "[0, 0, 0, 1.1],\n    \"arw\""), "dataset.json:8: ",
                     "gyro.q_body_sensor: quaternion [x, y, z, w] must have unit norm"));
   EXPECT_TRUE(fails(replaced(j, "[0, 0, 0, 1],\n    \"arw\"", "[0, 0, 1],\n    \"arw\""), "dataset.json:8: ",

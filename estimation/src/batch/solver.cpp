@@ -27,8 +27,7 @@ using Clock = std::chrono::steady_clock;
 
 bool finite_positive(double x) { return std::isfinite(x) && x > 0.0; }
 
-void validate(const GyroModel& gyro, std::span<const StarTracker> trackers, std::span<const GyroSample> samples,
-              std::span<const StarExposure> exposures, const BatchOptions& o) {
+void validate_options_impl(const BatchOptions& o) {
   if (!finite_positive(o.loss_scale)) fail("loss_scale must be finite and > 0");
   if (!(std::isfinite(o.edit_sigma) && (o.edit_sigma == 0.0 || o.edit_sigma >= 1.0))) {
     fail("edit_sigma must be 0 (no editing) or >= 1");
@@ -60,6 +59,11 @@ void validate(const GyroModel& gyro, std::span<const StarTracker> trackers, std:
   if (!finite_positive(o.repreintegration_threshold)) fail("repreintegration_threshold must be finite and > 0");
   if (!finite_positive(o.function_tolerance)) fail("function_tolerance must be finite and > 0");
   if (!finite_positive(o.default_bias_sigma)) fail("default_bias_sigma must be finite and > 0");
+}
+
+void validate(const GyroModel& gyro, std::span<const StarTracker> trackers, std::span<const GyroSample> samples,
+              std::span<const StarExposure> exposures, const BatchOptions& o) {
+  validate_options_impl(o);
   if (gyro.bias_sigma && !finite_positive(*gyro.bias_sigma)) fail("gyro.bias_sigma must be finite and > 0");
   if (!finite_positive(gyro.arw)) fail("the gyro angle random walk (arw) must be finite and > 0");
   if (o.bias_model == BiasModel::random_walk && !finite_positive(gyro.rrw)) {
@@ -362,6 +366,8 @@ InitialGuess initialize(const GyroModel& gyro, std::span<const StarTracker> trac
 }
 
 }  // namespace detail
+
+void validate_options(const BatchOptions& options) { validate_options_impl(options); }
 
 BatchResult solve_batch(const GyroModel& gyro, std::span<const StarTracker> trackers,
                         std::span<const GyroSample> samples, std::span<const StarExposure> exposures,

@@ -82,6 +82,36 @@ struct StarVerdict {
   std::string verdict;                               ///< "accepted", "star gate", "edited", …
 };
 
+/// The fit test: whether the estimator's measurements agree with its model (docs/estimators.md,
+/// "When an estimate is not trustworthy"). Statistic: T = Σ NIS over the accepted stars (MEKF and
+/// smoother: the filter's innovation NIS, each χ²(2) under the model, independent; batch:
+/// Σ |r/σ|² at the solution, whose expectation is below 2n because the fit absorbs part of the
+/// noise, so the test is conservative there), dof = 2n, normalized RMS √(T/dof) ≈ 1 for a
+/// consistent model. The fit is rejected when T exceeds
+///   max(χ²_dof quantile at 1 − kFitFalseAlarm, kFitRmsLimit² · dof),
+/// i.e. when the model's σ are understated by more than kFitRmsLimit (the χ² quantile alone would
+/// reject, at dof ~ 10⁵, a σ only 3 % too small, which leaves the estimate usable). Also rejected:
+/// more than kMaxRejectedFraction of the tested stars rejected (gates, σ-editing), or no star at
+/// all accepted.
+struct FitCheck {
+  std::size_t stars = 0;            ///< accepted stars in T
+  double chi2 = 0.0;                ///< T
+  double normalized_rms = 0.0;      ///< √(T / 2n); 0 without stars
+  double limit_rms = 0.0;           ///< the rejection threshold of normalized_rms
+  std::size_t tested = 0;           ///< stars that were tested: accepted + rejected by a gate or edit
+  std::size_t rejected = 0;         ///< of those, rejected
+};
+/// Probability that the fit test rejects a consistent model with few stars.
+inline constexpr double kFitFalseAlarm = 1e-6;
+/// The normalized residual RMS above which a fit is rejected, whatever the number of stars.
+inline constexpr double kFitRmsLimit = 1.5;
+/// Largest fraction of the tested stars that may be rejected (gates of a consistent model reject
+/// 1e-4 of them; trackers' false and misidentified stars are at most a few percent).
+inline constexpr double kMaxRejectedFraction = 0.25;
+
+/// Completes `fit` (normalized_rms, limit_rms) and returns the reasons it fails (empty: passes).
+std::vector<std::string> assess_fit(FitCheck& fit);
+
 struct EstimateResult {
   std::vector<io::EstimateRow> rows;     ///< with cov_att_offdiag, time order
   std::vector<StarVerdict> residuals;   ///< when collect_residuals
@@ -89,6 +119,10 @@ struct EstimateResult {
   std::size_t stars_rejected = 0;        ///< rejected by gating, editing, or as unusable
   std::size_t reinitializations = 0;     ///< MEKF/smoother: attitude re-initializations
   std::string solver_summary;            ///< one line about the solve (iterations, cost, …)
+  FitCheck fit;                          ///< the fit test's statistic (see FitCheck)
+  /// Why the estimate is not trustworthy (the fit test, a solve that did not converge, a detected
+  /// fault); empty when it is. `hamilton estimate` exits 3 when this is not empty.
+  std::vector<std::string> distrust;
   double estimate_seconds = 0.0;         ///< wall time of the estimator alone
 };
 

@@ -49,6 +49,29 @@ inline constexpr std::string_view kDatasetFormat = "hamilton-dataset/1";
 inline constexpr double kUnitVectorTolerance = 1e-6;
 /// Largest |‖q‖ − 1| accepted for any quaternion read (dataset.json mountings, truth, estimates).
 inline constexpr double kQuaternionNormTolerance = 1e-6;
+/// Physically meaningful ranges of the noise parameters and rates, checked by the readers (with the
+/// key or line at fault) and by the writers. They are far wider than any real sensor, and narrow
+/// enough that every derived quantity (σ², the discrete noise Q_d = arw²·Δt, a gyro step ω·Δt) is
+/// a normal double: a σ of 1e-300 would square to zero and make a covariance singular.
+///   star σ (dataset.json `sigma`, stars.csv `sigma`): [1e-10, 0.1] rad (20 µas … 5.7°);
+///   gyro `arw`: [1e-12, 0.1] rad/s^½ (> 0: a noiseless gyro would make the batch's gyro
+///     constraints infinitely stiff);
+///   gyro `rrw`: 0 (a constant bias) or [1e-16, 1e-2] rad/s^{3/2};
+///   gyro `bias_sigma`: [1e-12, 1] rad/s (> 0: the bias is always estimated; a calibrated gyro
+///     gives its residual bias uncertainty, e.g. 1e-7 rad/s ≈ 0.02 °/h);
+///   gyro rate components (gyro.csv): |w| ≤ kMaxGyroRate.
+inline constexpr double kMinStarSigma = 1e-10;
+inline constexpr double kMaxStarSigma = 0.1;
+inline constexpr double kMinArw = 1e-12;
+inline constexpr double kMaxArw = 0.1;
+inline constexpr double kMinRrw = 1e-16;
+inline constexpr double kMaxRrw = 1e-2;
+inline constexpr double kMinBiasSigma = 1e-12;
+inline constexpr double kMaxBiasSigma = 1.0;
+/// Largest |w| of a gyro rate component [rad/s] (≈ 5730 °/s, beyond every spacecraft and MEMS
+/// gyro's range): a larger value is a corrupted row, reported with its line.
+inline constexpr double kMaxGyroRate = 100.0;
+
 /// Largest dataset.json accepted, in bytes, and deepest nesting of its arrays and objects.
 inline constexpr std::size_t kMaxJsonBytes = 16 * 1024 * 1024;
 inline constexpr std::size_t kMaxJsonDepth = 64;
@@ -69,9 +92,10 @@ struct DatasetInfo {
 /// except that the referenced files exist (read_dataset_info does that). Unknown keys are ignored
 /// (the format is extended by adding optional keys); duplicate keys are errors. Rules:
 ///   "format" = kDatasetFormat (checked first); "name", "epoch" (form above), "reference_frame"
-///   (non-empty) strings; "gyro": {"file", "arw" ≥ 0, "rrw" ≥ 0, optional "q_body_sensor",
-///   optional "bias_sigma" ≥ 0}; "star_trackers": non-empty array of {"id" (a valid CSV text
-///   field, unique), "q_body_sensor", "sigma" > 0}; "stars": {"file"}; optional "truth": {"file"}.
+///   (non-empty) strings; "gyro": {"file", "arw", "rrw", optional "q_body_sensor", optional
+///   "bias_sigma"} (ranges above); "star_trackers": non-empty array of {"id" (a valid CSV text
+///   field, unique), "q_body_sensor", "sigma" (range above)}; "stars": {"file"}; optional
+///   "truth": {"file"}.
 ///   Quaternions are arrays [x, y, z, w] with |‖q‖ − 1| ≤ kQuaternionNormTolerance. File names are
 ///   plain names (no directory part), distinct, not "dataset.json". Errors carry the line of the
 ///   offending value (of the enclosing object for a missing key; of the syntax error for bad JSON).
@@ -97,7 +121,7 @@ void write_dataset_info(const std::filesystem::path& dir, const DatasetInfo& inf
 // ---------------------------------------------------------------------------------------------
 
 /// Reads gyro.csv: header `t,wx,wy,wz`, no further columns. t strictly increasing (an equal t is
-/// reported as a duplicate time); w* in the gyro frame G [rad/s], finite.
+/// reported as a duplicate time); w* in the gyro frame G [rad/s], finite, |w| ≤ kMaxGyroRate.
 class GyroReader {
  public:
   explicit GyroReader(const std::filesystem::path& file);
@@ -118,7 +142,7 @@ class GyroReader {
 /// non-decreasing and one tracker has at most one exposure per t (its rows must be consecutive).
 /// `tracker` must be the id of one of `trackers` (StarExposure::tracker is its index there). b and
 /// r must have |‖v‖ − 1| ≤ kUnitVectorTolerance (a zero vector is reported as such). `sigma`
-/// [rad] > 0 overrides the tracker's default; without the column every star gets the default.
+/// [rad] in [kMinStarSigma, kMaxStarSigma] overrides the tracker's default; without the column every star gets the default.
 /// `star_id` may be empty (unknown identity).
 class StarReader {
  public:
@@ -177,7 +201,7 @@ class TruthReader {
 // A writer destroyed without commit() leaves nothing behind. Invalid data → std::invalid_argument.
 // ---------------------------------------------------------------------------------------------
 
-/// Writes gyro.csv. Requires finite values, t strictly increasing, and at least one sample before
+/// Writes gyro.csv. Requires finite values with |w| ≤ kMaxGyroRate, t strictly increasing, and at least one sample before
 /// commit().
 class GyroWriter {
  public:
@@ -200,7 +224,7 @@ struct StarColumns {
 
 /// Writes stars.csv. Requires: tracker index valid, t non-decreasing, at most one exposure per
 /// tracker and t, at least one star per exposure, finite values, b and r unit within
-/// kUnitVectorTolerance, sigma > 0, star_id a valid text field (may be empty), at least one
+/// kUnitVectorTolerance, sigma in [kMinStarSigma, kMaxStarSigma], star_id a valid text field (may be empty), at least one
 /// exposure before commit().
 class StarWriter {
  public:

@@ -224,6 +224,12 @@ struct BatchResult {
   BatchTimings timings;
 };
 
+/// Checks the options alone (no data needed), as solve_batch does first: throws BatchError naming
+/// the option (loss_scale > 0, edit_sigma 0 or ≥ 1, window_seconds 0 or longer than
+/// window_overlap_seconds, …). A program calls it before reading any data, so that a bad option is
+/// reported as bad usage at once.
+void validate_options(const BatchOptions& options);
+
 /// Solves the batch problem over all exposures (see the file comment). `trackers` is indexed by
 /// StarExposure::tracker; `samples` must be in strictly increasing time order and cover every
 /// exposure (a row at or before the first exposure time and one at or after the last);
