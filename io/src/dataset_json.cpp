@@ -10,7 +10,9 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
 #include <array>
+#include <initializer_list>
 #include <cmath>
 #include <fstream>
 #include <stdexcept>
@@ -217,8 +219,27 @@ struct ParsedDocument {
   std::map<std::string, std::size_t> lines;
 };
 
+// The keys check_document reads, by the JSON pointer of their object (a tracker's pointer ends in
+// its index). Everything else is skipped while parsing, so an unknown key costs no memory.
+bool is_known_member(std::string_view object, const std::string& key) {
+  auto one_of = [&](std::initializer_list<std::string_view> keys) {
+    return std::find(keys.begin(), keys.end(), key) != keys.end();
+  };
+  if (object.empty()) {
+    return one_of({"format", "name", "epoch", "reference_frame", "gyro", "star_trackers", "stars", "truth"});
+  }
+  if (object == "/gyro") return one_of({"file", "q_body_sensor", "arw", "rrw", "bias_sigma"});
+  if (object == "/stars" || object == "/truth") return key == "file";
+  constexpr std::string_view kTrackers = "/star_trackers/";
+  if (object.starts_with(kTrackers) && object.size() > kTrackers.size() &&
+      object.find_first_not_of("0123456789", kTrackers.size()) == std::string_view::npos) {
+    return one_of({"id", "q_body_sensor", "sigma"});
+  }
+  return false;
+}
+
 ParsedDocument parse_document(std::string_view text, const std::string& file_name) {
-  internal::LocatedJson parsed = internal::parse_located_json(text, file_name);
+  internal::LocatedJson parsed = internal::parse_located_json(text, file_name, is_known_member);
   ParsedDocument doc;
   doc.lines = std::move(parsed.lines);
   const Checker checker(file_name, doc.lines);

@@ -10,6 +10,7 @@
 #include <algorithm>
 #include <iterator>
 #include <optional>
+#include <unordered_set>
 #include <vector>
 
 namespace hamilton::internal {
@@ -25,6 +26,9 @@ using json = nlohmann::json;
 // input iterator that counts lines. At each SAX callback the lexer has consumed the token (and,
 // for a number, one character after it), so "the line of the last non-blank character consumed"
 // is the line of the token. The line of every value is recorded under its JSON pointer.
+// Members the caller does not want (unknown keys) are walked without building anything: a
+// 16 MiB array under an unknown key would otherwise take over a gigabyte (about 90 bytes of DOM
+// and line map per byte of "0,"), which no reader of a few dozen known keys needs.
 // =============================================================================================
 
 struct LineCounter {
@@ -90,7 +94,8 @@ struct JsonSyntaxError {
 
 class DomBuilder final : public nlohmann::json_sax<json> {
  public:
-  DomBuilder(std::string_view text, const LineCounter* counter) : text_(text), counter_(counter) {}
+  DomBuilder(std::string_view text, const LineCounter* counter, const KeepMember& keep)
+      : text_(text), counter_(counter), keep_(keep) {}
 
   bool null() override { return put(json(nullptr), false); }
   bool boolean(bool v) override { return put(json(v), false); }
@@ -99,15 +104,26 @@ class DomBuilder final : public nlohmann::json_sax<json> {
   bool number_float(number_float_t v, const string_t&) override { return put(json(v), false); }
   bool string(string_t& v) override { return put(json(std::move(v)), false); }
   bool binary(binary_t&) override { return fail_here("binary values are not JSON"); }
-  bool start_object(std::size_t) override { return put(json::object(), true); }
+  bool start_object(std::size_t) override { return open(true); }
   bool key(string_t& k) override {
-    if (stack_.back()->contains(k)) return fail_here(fmt::format("duplicate key {}", internal::quote(k)));
+    Open& o = open_.back();
+    const bool kept_object = skip_depth_ == 0;
+    if ((kept_object && stack_.back()->contains(k)) || o.keys.contains(k)) {
+      return fail_here(fmt::format("duplicate key {}", internal::quote(k)));
+    }
+    // A kept object's kept members are in the document, where the check above finds them; only
+    // the others need remembering.
+    skip_value_ = !kept_object || (keep_ && !keep_(paths_.back(), k));
+    if (skip_value_) {
+      if (!count()) return false;
+      o.keys.insert(k);
+    }
     key_ = std::move(k);
     return true;
   }
-  bool end_object() override { return pop(); }
-  bool start_array(std::size_t) override { return put(json::array(), true); }
-  bool end_array() override { return pop(); }
+  bool end_object() override { return close(); }
+  bool start_array(std::size_t) override { return open(false); }
+  bool end_array() override { return close(); }
   bool parse_error(std::size_t position, const std::string&, const nlohmann::detail::exception& ex) override {
     // position is 1-based: the byte at which the lexer stopped. Its line counts the line breaks
     // before that byte.
@@ -136,7 +152,49 @@ class DomBuilder final : public nlohmann::json_sax<json> {
   const std::optional<JsonSyntaxError>& error() const { return error_; }
 
  private:
+  // An open array or object, kept or skipped: the keys it must remember for the duplicate check.
+  struct Open {
+    std::unordered_set<std::string> keys;
+  };
+
+  bool skipping() const { return skip_depth_ > 0 || skip_value_; }
+
+  bool open(bool object) {
+    if (open_.size() >= io::kMaxJsonDepth) return fail_here(fmt::format("nested deeper than {} levels", io::kMaxJsonDepth));
+    if (skipping()) {
+      skip_value_ = false;
+      ++skip_depth_;
+    } else if (!put(object ? json::object() : json::array(), true)) {
+      return false;
+    }
+    open_.emplace_back();
+    return true;
+  }
+  bool close() {
+    held_ -= open_.back().keys.size();
+    open_.pop_back();
+    if (skip_depth_ > 0) {
+      --skip_depth_;
+    } else {
+      stack_.pop_back();
+      paths_.pop_back();
+    }
+    return true;
+  }
+  bool count() {
+    if (++held_ > io::kMaxJsonNodes) {
+      return fail_here(fmt::format("more than {} values to hold (the known keys' values and the keys of open objects)",
+                                   io::kMaxJsonNodes));
+    }
+    return true;
+  }
   bool put(json&& value, bool container) {
+    if (skipping()) {
+      // A scalar inside a member that is not kept (containers are counted in open()).
+      skip_value_ = false;
+      return true;
+    }
+    if (!count()) return false;
     std::string path;
     json* slot = nullptr;
     if (stack_.empty()) {
@@ -156,15 +214,9 @@ class DomBuilder final : public nlohmann::json_sax<json> {
     }
     lines_[path] = counter_->token_line;
     if (container) {
-      if (stack_.size() >= io::kMaxJsonDepth) return fail_here(fmt::format("nested deeper than {} levels", io::kMaxJsonDepth));
       stack_.push_back(slot);
       paths_.push_back(std::move(path));
     }
-    return true;
-  }
-  bool pop() {
-    stack_.pop_back();
-    paths_.pop_back();
     return true;
   }
   bool fail_here(std::string message) {
@@ -174,9 +226,14 @@ class DomBuilder final : public nlohmann::json_sax<json> {
 
   std::string_view text_;
   const LineCounter* counter_;
+  const KeepMember& keep_;
   json root_;
-  std::vector<json*> stack_;
-  std::vector<std::string> paths_;
+  std::vector<json*> stack_;        // the open kept containers
+  std::vector<std::string> paths_;  // their JSON pointers
+  std::vector<Open> open_;          // every open container, kept or skipped
+  std::size_t skip_depth_ = 0;      // open containers inside a member that is not kept
+  bool skip_value_ = false;         // the next value belongs to a member that is not kept
+  std::size_t held_ = 0;            // values kept plus keys remembered
   std::string key_;
   std::map<std::string, std::size_t> lines_;
   std::optional<JsonSyntaxError> error_;
@@ -184,13 +241,13 @@ class DomBuilder final : public nlohmann::json_sax<json> {
 
 }  // namespace
 
-LocatedJson parse_located_json(std::string_view text, const std::string& file_name) {
+LocatedJson parse_located_json(std::string_view text, const std::string& file_name, const KeepMember& keep) {
   if (text.empty()) throw InputError(file_name, 1, "empty file (expected a JSON object)");
   if (text.size() > io::kMaxJsonBytes) {
     throw InputError(file_name, 0, fmt::format("file larger than {} bytes", io::kMaxJsonBytes));
   }
   LineCounter counter;
-  DomBuilder builder(text, &counter);
+  DomBuilder builder(text, &counter, keep);
   bool ok = false;
   try {
     ok = json::sax_parse(CountingIterator(text.data(), &counter), CountingIterator(text.data() + text.size(), &counter),

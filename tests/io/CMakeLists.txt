@@ -1,2 +1,2 @@
-hamilton_add_test(test_io_dataset test_dataset.cpp LIBS hamilton::io)
+hamilton_add_test(test_io_dataset test_dataset.cpp LIBS hamilton::io fmt::fmt)
 hamilton_add_test(test_io_aem test_aem.cpp LIBS hamilton::io)

@@ -7,6 +7,7 @@
 #include <hamilton/io/dataset.hpp>
 #include <hamilton/core/input_error.hpp>
 
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
 #include <bit>
@@ -902,6 +903,82 @@ TEST(DatasetJson, BadJsonNamesTheLine) {
   EXPECT_TRUE(fails(replaced(j, "    \"rrw\"", "    \"arw\": 1,\n    \"rrw\""), "dataset.json:10: ",
                     "duplicate key \"arw\""));
   EXPECT_TRUE(fails(std::string(100, '[') + std::string(100, ']'), "dataset.json:1: ", "nested deeper"));
+}
+
+// Unknown keys are parsed (syntax, depth, duplicates) but not built: a file at the size limit
+// whose bulk is under an unknown key reads like the small file (peak memory: bench/stream_bench,
+// docs/benchmarks.md).
+TEST(DatasetJson, UnknownKeysAreSkippedNotBuilt) {
+  const std::string j = kExampleJson;
+  const DatasetInfo expected = parse_dataset_info(j);
+  auto same = [&](const DatasetInfo& info) {
+    return info.name == expected.name && info.trackers.size() == expected.trackers.size() &&
+           info.gyro.arw == expected.gyro.arw && info.truth_file == expected.truth_file;
+  };
+  // A flat array of 8 million values, filling the file up to the limit.
+  std::string big = "  \"extra\": [0";
+  const std::size_t room = kMaxJsonBytes - j.size() - 64;
+  big.reserve(room + 16);
+  while (big.size() + 2 < room) big += ",0";
+  big += "],\n";
+  const std::string with_big = replaced(j, "  \"name\"", big + "  \"name\"");
+  ASSERT_LE(with_big.size(), kMaxJsonBytes);
+  ASSERT_GT(with_big.size(), kMaxJsonBytes - 1024);
+  EXPECT_TRUE(same(parse_dataset_info(with_big)));
+  // Nesting under unknown keys up to the limit of 64 levels in all: 63 under the root object, 61
+  // inside a tracker (root, star_trackers, the tracker).
+  auto nested = [](int levels) {
+    return "\"deep\": " + std::string(static_cast<std::size_t>(levels), '[') + "1" +
+           std::string(static_cast<std::size_t>(levels), ']') + ", ";
+  };
+  EXPECT_TRUE(same(parse_dataset_info(replaced(j, "  \"name\"", "  " + nested(63) + "\n  \"name\""))));
+  EXPECT_TRUE(same(parse_dataset_info(replaced(j, "{ \"id\": \"st1\", ", "{ " + nested(61) + "\"id\": \"st1\", "))));
+  EXPECT_TRUE(FailsWith(
+      [&] { (void)parse_dataset_info(replaced(j, "{ \"id\": \"st1\", ", "{ " + nested(62) + "\"id\": \"st1\", ")); },
+      "dataset.json:14: ", "nested deeper than 64 levels"));
+  const std::string too_deep = "\"deep\": " + std::string(64, '[') + "1" + std::string(64, ']') + ", ";
+  EXPECT_TRUE(FailsWith([&] { (void)parse_dataset_info(replaced(j, "  \"name\"", "  " + too_deep + "\n  \"name\"")); },
+                        "dataset.json:3: ", "nested deeper than 64 levels"));
+  // Skipped members are still strict JSON, and their keys must be unique.
+  auto fails = [](const std::string& text, const std::string& prefix, const std::string& needle) {
+    return FailsWith([&] { (void)parse_dataset_info(text); }, prefix, needle);
+  };
+  EXPECT_TRUE(fails(replaced(j, "  \"name\"", "  \"x\": {\"a\": 1,\n \"b\": 2,\n \"a\": 3},\n  \"name\""), "dataset.json:5: ",
+                    "duplicate key \"a\""));
+  EXPECT_TRUE(fails(replaced(j, "  \"name\"", "  \"x\": 1,\n  \"x\": [],\n  \"name\""), "dataset.json:4: ",
+                    "duplicate key \"x\""));
+  EXPECT_TRUE(fails(replaced(j, "\"file\": \"stars.csv\"", "\"file\": \"stars.csv\", \"u\": [1, 2,\n 3,]"),
+                    "dataset.json:17: ", "invalid JSON"));
+  EXPECT_TRUE(fails(replaced(j, "  \"name\"", "  \"x\": {\"a\": 1,\n \"b\": 2}, \"name\": 1, \"name\""), "dataset.json:4: ",
+                    "duplicate key \"name\""));
+}
+
+// The values the reader holds are capped: a known key's value, or an unknown object's keys.
+TEST(DatasetJson, HeldValuesAreCapped) {
+  const std::string j = kExampleJson;
+  std::string many = "[0";
+  for (std::size_t i = 0; i < kMaxJsonNodes; ++i) many += ",0";
+  many += "]";
+  EXPECT_TRUE(FailsWith([&] { (void)parse_dataset_info(replaced(j, "\"leo-inertial-2h\"", many)); }, "dataset.json:3: ",
+                        fmt::format("more than {} values to hold", kMaxJsonNodes)));
+  std::string keys = "{\n";
+  for (std::size_t i = 0; i <= kMaxJsonNodes; ++i) keys += fmt::format("\"k{}\": 0,\n", i);
+  keys += "\"end\": 0}";
+  const std::string text = replaced(j, "  \"name\"", "  \"unknown\": " + keys + ",\n  \"name\"");
+  try {
+    (void)parse_dataset_info(text);
+    ADD_FAILURE() << "no error";
+  } catch (const hamilton::InputError& e) {
+    EXPECT_NE(std::string(e.what()).find(fmt::format("more than {} values to hold", kMaxJsonNodes)), std::string::npos)
+        << e.what();
+    // Held before the unknown object's keys: the root object, the value of "format" and the key
+    // "unknown" (3 values). Its keys start on line 4, one a line, so key m (1-based) is on line
+    // 3 + m, and the limit is passed at 3 + m = kMaxJsonNodes + 1.
+    EXPECT_EQ(e.line(), 3 + (kMaxJsonNodes - 2));
+  }
+  // Skipped values that are not object keys are not held: an array of more values than the cap
+  // under an unknown key parses.
+  EXPECT_NO_THROW((void)parse_dataset_info(replaced(j, "  \"name\"", "  \"unknown\": " + many + ",\n  \"name\"")));
 }
 
 TEST(DatasetJson, FilesOnDisk) {

@@ -52,6 +52,11 @@ inline constexpr double kQuaternionNormTolerance = 1e-6;
 /// Largest dataset.json accepted, in bytes, and deepest nesting of its arrays and objects.
 inline constexpr std::size_t kMaxJsonBytes = 16 * 1024 * 1024;
 inline constexpr std::size_t kMaxJsonDepth = 64;
+/// Most values of dataset.json held in memory while it is parsed: the values of the keys the reader
+/// knows (a valid file has a few dozen) plus the keys of every open object (for the duplicate-key
+/// check). Values under unknown keys are parsed and checked but not held, so they do not count:
+/// a file of kMaxJsonBytes costs a few MB to read whatever it holds under unknown keys.
+inline constexpr std::size_t kMaxJsonNodes = 100000;
 
 /// The content of dataset.json.
 struct DatasetInfo {
