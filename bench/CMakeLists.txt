@@ -11,6 +11,9 @@ target_link_libraries(bench_residuals PRIVATE hamilton_batch_internal benchmark:
 if(HAMILTON_BUILD_CLI)
   add_executable(bench_estimate estimate_bench.cpp)
   target_link_libraries(bench_estimate PRIVATE hamilton::app benchmark::benchmark hamilton_warnings)
+  # Time and peak memory of the streaming path against the record length (docs/benchmarks.md).
+  add_executable(bench_stream stream_bench.cpp)
+  target_link_libraries(bench_stream PRIVATE hamilton::app benchmark::benchmark hamilton_warnings)
   # The accuracy benchmark (scripts/accuracy.sh runs it and writes docs/accuracy.md).
   find_package(CLI11 CONFIG REQUIRED)
   find_package(fmt REQUIRED)

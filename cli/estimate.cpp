@@ -8,6 +8,7 @@
 #include <fmt/core.h>
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <exception>
@@ -100,16 +101,14 @@ Outcome run_one(const Job& job, const app::EstimateOptions& options, app::Output
   o.dataset = job.dataset.string();
   o.out = job.out.string();
   try {
-    auto t0 = std::chrono::steady_clock::now();
-    progress.update("reading " + o.dataset, -1.0);
-    const io::Dataset data = io::load_dataset(job.dataset, io::TruthLoading::skip);
-    o.read_seconds = seconds_since(t0);
-    o.result = app::run_estimator(data, options, [&](std::string_view stage, double f) { progress.update(stage, f); });
-    t0 = std::chrono::steady_clock::now();
-    progress.update("writing " + o.out, -1.0);
-    app::write_estimate(job.out, data.info, o.result, format);
-    if (!residuals.empty()) app::write_residuals(residuals, data.info, o.result.residuals);
-    o.write_seconds = seconds_since(t0);
+    // Streams from the input files to the outputs (the MEKF in bounded memory); the outputs are
+    // published together at the end. The estimate's time includes the reading and writing it
+    // interleaves; read_seconds is dataset.json's (and the batch's whole dataset).
+    const auto t0 = std::chrono::steady_clock::now();
+    o.result = app::estimate_files(job.dataset, options, job.out, format, residuals,
+                                   [&](std::string_view stage, double f) { progress.update(stage, f); },
+                                   &o.read_seconds);
+    o.write_seconds = std::max(0.0, seconds_since(t0) - o.read_seconds - o.result.estimate_seconds);
     progress.done();
     o.ok = true;
   } catch (const std::exception& e) {
@@ -199,7 +198,7 @@ int run_estimate(const EstimateCliOptions& c) {
       if (!o.ok) {
         d["error"] = o.error;
       } else {
-        d["rows"] = o.result.rows.size();
+        d["rows"] = o.result.row_count;
         d["stars_used"] = o.result.stars_used;
         d["stars_rejected"] = o.result.stars_rejected;
         d["reinitializations"] = o.result.reinitializations;
@@ -216,7 +215,7 @@ int run_estimate(const EstimateCliOptions& c) {
     for (const Outcome& o : outcomes) {
       if (o.ok) {
         fmt::print("{}: {} → {}: {} rows; {}; read {:.2f} s, {} {:.2f} s, write {:.2f} s\n", o.dataset, c.method, o.out,
-                   o.result.rows.size(), o.result.solver_summary, o.read_seconds, c.method,
+                   o.result.row_count, o.result.solver_summary, o.read_seconds, c.method,
                    o.result.estimate_seconds, o.write_seconds);
       } else {
         fmt::print("{}: FAILED: {}\n", o.dataset, o.error);

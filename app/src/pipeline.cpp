@@ -10,6 +10,10 @@
 #include <fmt/format.h>
 
 #include <chrono>
+#include <cmath>
+#include <limits>
+#include <memory>
+#include <optional>
 #include <initializer_list>
 #include <string>
 #include <utility>
@@ -91,48 +95,112 @@ io::EstimateRow make_row(double t, const Quaternion& q_I_B, const Eigen::Vector3
 
 namespace {
 
-// Appends a row, letting a later estimate at the same time replace the earlier one (the MEKF emits
-// the propagated state at a gyro time before the update at that time).
-void push_row(std::vector<io::EstimateRow>& rows, io::EstimateRow row) {
-  if (!rows.empty() && rows.back().t == row.t) {
-    rows.back() = std::move(row);
-  } else {
-    rows.push_back(std::move(row));
+// Passes rows on, letting a later estimate at the same time replace the earlier one (the MEKF
+// emits the propagated state at a gyro time before the update at that time): one row of
+// look-ahead, so a row leaves only when it is final.
+class RowQueue {
+ public:
+  RowQueue(const EstimateSink& sink, EstimateResult& result) : sink_(sink), result_(result) {}
+  void push(io::EstimateRow row) {
+    if (pending_ && pending_->t == row.t) {
+      *pending_ = std::move(row);
+      return;
+    }
+    flush();
+    pending_ = std::move(row);
   }
-}
+  void flush() {
+    if (!pending_) return;
+    sink_.row(*pending_);
+    ++result_.row_count;
+    pending_.reset();
+  }
+  bool empty() const { return !pending_ && result_.row_count == 0; }
+
+ private:
+  const EstimateSink& sink_;
+  EstimateResult& result_;
+  std::optional<io::EstimateRow> pending_;
+};
 
 bool is_rejection(Verdict v) { return v != Verdict::accepted && v != Verdict::used_for_initialization; }
 
-// Runs the MEKF over the dataset in time order. `on_epochs` receives the epochs as they are drained
-// (bounded memory for long records).
+// The inputs of one filter run: the gyro record (which the smoother reads a second time for its
+// rows at gyro times) and the star exposures, each in file order.
+struct FilterInputs {
+  using GyroSource = std::function<bool(GyroSample&)>;
+  std::function<GyroSource()> open_gyro;
+  std::function<bool(StarExposure&)> next_exposure;
+  std::size_t gyro_count = 0;  // for the progress fraction; 0 = unknown
+};
+
+// The epochs that one input step drained from the filter, with the gyro sample times around them:
+// a measurement epoch at gyro_t or prev_gyro_t is at a gyro sample time (prev_gyro_t matters only
+// after the first sample, which starts the clock and processes nothing).
+struct DrainedEpochs {
+  std::vector<MekfEpoch> epochs;
+  double prev_gyro_t = std::numeric_limits<double>::quiet_NaN();
+  double gyro_t = std::numeric_limits<double>::quiet_NaN();
+  bool at_gyro_time(double t) const { return t == gyro_t || t == prev_gyro_t; }
+};
+
+// The one MEKF loop of the program: every gyro sample and every star exposure passes here, in
+// time order (an exposure goes in before the gyro sample whose interval contains it, where it
+// waits in the filter), and the filter's epochs are drained after every step, so nothing
+// accumulates. Checks of the whole input (enough samples, some exposure) come at the end.
 template <typename OnEpochs>
-void run_mekf(const io::Dataset& data, const MekfParameters& params, const ProgressFn& progress, OnEpochs&& on_epochs) {
+void run_mekf(const MekfParameters& params, const FilterInputs& in, const ProgressFn& progress, OnEpochs&& on_epochs) {
   Mekf filter(params);
-  const std::vector<GyroSample>& gyro = data.gyro;
-  const std::vector<StarExposure>& exposures = data.exposures;
-  std::size_t next = 0;
+  const FilterInputs::GyroSource next_gyro = in.open_gyro();
+  StarExposure exposure;
+  bool have_exposure = in.next_exposure(exposure);
+  const bool any_exposure = have_exposure;
+  GyroSample sample;
+  DrainedEpochs drained;
+  std::size_t k = 0;
   const std::size_t report_every = 4096;
-  for (std::size_t k = 0; k < gyro.size(); ++k) {
-    // A measurement waits in the filter for the gyro sample whose interval contains it.
-    while (next < exposures.size() && exposures[next].t <= gyro[k].t) filter.add_exposure(exposures[next++]);
-    filter.add_gyro(gyro[k]);
-    if (k % report_every == 0) {
-      on_epochs(filter.take_epochs());
-      if (progress) progress("filtering", static_cast<double>(k) / static_cast<double>(gyro.size()));
+  while (next_gyro(sample)) {
+    while (have_exposure && exposure.t <= sample.t) {
+      filter.add_exposure(exposure);
+      have_exposure = in.next_exposure(exposure);
+    }
+    filter.add_gyro(sample);
+    drained.prev_gyro_t = drained.gyro_t;
+    drained.gyro_t = sample.t;
+    drained.epochs = filter.take_epochs();
+    if (!drained.epochs.empty()) on_epochs(drained);
+    // Rejections are also in the epochs' records, or concern measurements the filter could not
+    // place in an epoch (before the first gyro sample, none usable); the filter's list of them is
+    // dropped so that it does not grow with the record.
+    (void)filter.take_rejections();
+    if (++k % report_every == 0 && progress) {
+      if (in.gyro_count > 0) {
+        progress("filtering", static_cast<double>(k) / static_cast<double>(in.gyro_count));
+      } else {
+        progress(fmt::format("filtering: t = {:.0f} s", sample.t), -1.0);
+      }
     }
   }
-  while (next < exposures.size()) filter.add_exposure(exposures[next++]);
+  while (have_exposure) {
+    filter.add_exposure(exposure);
+    have_exposure = in.next_exposure(exposure);
+  }
   filter.finish();
-  on_epochs(filter.take_epochs());
+  drained.epochs = filter.take_epochs();
+  drained.prev_gyro_t = drained.gyro_t;
+  if (!drained.epochs.empty()) on_epochs(drained);
+  if (k < 2) throw std::invalid_argument("the gyro record has fewer than two samples");
+  if (!any_exposure) throw std::invalid_argument("the dataset has no star exposures");
   if (progress) progress("filtering", 1.0);
 }
 
-void collect_records(const MekfEpoch& e, const io::DatasetInfo& info, EstimateResult& result, bool keep) {
+void collect_records(const MekfEpoch& e, const EstimateOptions& options, const EstimateSink& sink,
+                     EstimateResult& result) {
   for (const MeasurementRecord& m : e.records) {
     if (m.kind != MeasurementKind::star) continue;
     const bool rejected = is_rejection(m.verdict);
     ++(rejected ? result.stars_rejected : result.stars_used);
-    if (!keep) continue;
+    if (!options.collect_residuals) continue;
     StarVerdict s;
     s.t = m.t;
     s.tracker = m.tracker;
@@ -143,43 +211,46 @@ void collect_records(const MekfEpoch& e, const io::DatasetInfo& info, EstimateRe
     s.nis = m.nis;
     s.rejected = rejected;
     s.verdict = to_string(m.verdict);
-    result.residuals.push_back(std::move(s));
+    if (sink.residual) {
+      sink.residual(s);
+    } else {
+      result.residuals.push_back(std::move(s));
+    }
   }
-  (void)info;
 }
 
-EstimateResult run_filter_or_smoother(const io::Dataset& data, const EstimateOptions& options, const ProgressFn& progress) {
+// The MEKF, or the smoother over its forward pass, from `in` to `sink`.
+EstimateResult run_filter_or_smoother(const io::DatasetInfo& info, const FilterInputs& in, const EstimateOptions& options,
+                                      const EstimateSink& sink, const ProgressFn& progress) {
   EstimateResult result;
-  MekfParameters params = mekf_parameters(data.info, options.mekf);
+  MekfParameters params = mekf_parameters(info, options.mekf);
   const bool smoother = options.method == Method::smoother;
   params.output_gyro_samples = !smoother && options.at == OutputTimes::gyro;
   RtsSmoother rts(params.gyro);
+  RowQueue rows(sink, result);
   std::size_t measurement_epochs = 0;
-  run_mekf(data, params, progress, [&](std::vector<MekfEpoch> epochs) {
-    for (const MekfEpoch& e : epochs) {
+  run_mekf(params, in, progress, [&](const DrainedEpochs& drained) {
+    for (const MekfEpoch& e : drained.epochs) {
       if (e.kind == MekfEpoch::Kind::measurement) {
         ++measurement_epochs;
         // The first initialization is not a re-initialization.
         if (e.reinitialized && measurement_epochs > 1) ++result.reinitializations;
-        collect_records(e, data.info, result, options.collect_residuals);
+        collect_records(e, options, sink, result);
       }
       if (smoother) {
         rts.add(e);
         continue;
       }
-      const bool wanted = options.at == OutputTimes::exposures ? e.kind == MekfEpoch::Kind::measurement
-                                                                : true;
-      // With --at gyro a measurement epoch between two gyro samples is not an output time, but one
-      // at a gyro time replaces that time's propagated row.
-      if (!wanted) continue;
-      if (options.at == OutputTimes::gyro && e.kind == MekfEpoch::Kind::measurement &&
-          (result.rows.empty() || result.rows.back().t != e.t)) {
-        continue;
-      }
-      push_row(result.rows, make_row(e.t, e.q_I_B, e.bias_B, e.P));
+      // With --at gyro only gyro sample times are output times. A measurement between two samples
+      // gives two epochs at its own time (the propagation to it, then the update), neither of
+      // which is a row; a measurement at a sample time replaces that time's propagated row, or is
+      // the row itself when there is none (at the initialization: the filter emits gyro epochs
+      // only once initialized).
+      if (options.at == OutputTimes::gyro && !drained.at_gyro_time(e.t)) continue;
+      rows.push(make_row(e.t, e.q_I_B, e.bias_B, e.P));
     }
   });
-  if (measurement_epochs == 0 || (smoother ? rts.size() == 0 : result.rows.empty())) {
+  if (measurement_epochs == 0 || (smoother ? rts.size() == 0 : rows.empty())) {
     throw std::invalid_argument(
         "no star exposure could initialize the filter (need an exposure with at least two usable, "
         "non-collinear stars inside the gyro record)");
@@ -188,19 +259,27 @@ EstimateResult run_filter_or_smoother(const io::Dataset& data, const EstimateOpt
     if (progress) progress("smoothing", 0.0);
     const std::vector<SmoothedEpoch> smoothed = rts.smooth();
     if (options.at == OutputTimes::exposures) {
-      result.rows.reserve(smoothed.size());
-      for (const SmoothedEpoch& s : smoothed) push_row(result.rows, make_row(s.t, s.q_I_B, s.bias_B, s.P));
+      for (const SmoothedEpoch& s : smoothed) rows.push(make_row(s.t, s.q_I_B, s.bias_B, s.P));
     } else {
-      const std::vector<SmoothedEpoch> at_gyro = rts.smooth_at(data.gyro, smoothed);
-      result.rows.reserve(at_gyro.size());
-      for (const SmoothedEpoch& s : at_gyro) push_row(result.rows, make_row(s.t, s.q_I_B, s.bias_B, s.P));
+      rts.smooth_at(in.open_gyro(), smoothed,
+                    [&](const SmoothedEpoch& s) { rows.push(make_row(s.t, s.q_I_B, s.bias_B, s.P)); });
     }
     if (progress) progress("smoothing", 1.0);
   }
+  rows.flush();
   result.solver_summary = fmt::format("{} measurement epochs, {} stars used, {} rejected, {} re-initializations",
                                       measurement_epochs, result.stars_used, result.stars_rejected,
                                       result.reinitializations);
   return result;
+}
+
+template <class T>
+std::function<bool(T&)> from_vector(const std::vector<T>& items) {
+  return [&items, i = std::size_t{0}](T& out) mutable {
+    if (i == items.size()) return false;
+    out = items[i++];
+    return true;
+  };
 }
 
 }  // namespace
@@ -209,23 +288,75 @@ EstimateResult run_estimator(const io::Dataset& data, const EstimateOptions& opt
   if (data.gyro.size() < 2) throw std::invalid_argument("the gyro record has fewer than two samples");
   if (data.exposures.empty()) throw std::invalid_argument("the dataset has no star exposures");
   const auto start = std::chrono::steady_clock::now();
-  EstimateResult result = options.method == Method::batch ? run_batch(data, options, progress)
-                                                          : run_filter_or_smoother(data, options, progress);
+  EstimateResult result;
+  if (options.method == Method::batch) {
+    result = run_batch(data, options, progress);
+    result.row_count = result.rows.size();
+  } else {
+    FilterInputs in;
+    in.open_gyro = [&data] { return from_vector(data.gyro); };
+    in.next_exposure = from_vector(data.exposures);
+    in.gyro_count = data.gyro.size();
+    std::vector<io::EstimateRow> rows;
+    const EstimateSink sink{[&rows](const io::EstimateRow& r) { rows.push_back(r); }, {}};
+    result = run_filter_or_smoother(data.info, in, options, sink, progress);
+    result.rows = std::move(rows);
+  }
   result.estimate_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return result;
 }
 
+EstimateResult run_estimator_streaming(const std::filesystem::path& dir, const io::DatasetInfo& info,
+                                       const EstimateOptions& options, const EstimateSink& sink,
+                                       const ProgressFn& progress) {
+  if (options.method == Method::batch) {
+    throw std::invalid_argument("run_estimator_streaming: the batch needs the whole record (use run_estimator)");
+  }
+  const auto start = std::chrono::steady_clock::now();
+  io::StarReader stars(dir / info.stars_file, info.trackers);
+  FilterInputs in;
+  in.open_gyro = [&]() -> FilterInputs::GyroSource {
+    auto reader = std::make_shared<io::GyroReader>(dir / info.gyro_file);
+    return [reader](GyroSample& g) { return reader->next(g); };
+  };
+  in.next_exposure = [&stars](StarExposure& e) { return stars.next(e); };
+  EstimateResult result = run_filter_or_smoother(info, in, options, sink, progress);
+  result.estimate_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return result;
+}
+
+namespace {
+
+std::vector<AttitudeSample> aem_samples(const std::vector<io::EstimateRow>& rows) {
+  std::vector<AttitudeSample> samples;
+  samples.reserve(rows.size());
+  for (const io::EstimateRow& r : rows) samples.push_back({r.t, r.q_I_B, r.bias_B});
+  return samples;
+}
+
+io::AemWriteOptions aem_options(const io::DatasetInfo& info) {
+  io::AemWriteOptions o;
+  o.inertial_frame = info.reference_frame;
+  o.header_comments = {"hamilton estimate of q_I_B (REF_FRAME_A = inertial, REF_FRAME_B = body)"};
+  return o;
+}
+
+template <class F>
+auto as_input_error(const std::filesystem::path& path, F&& f) {
+  try {
+    return f();
+  } catch (const std::system_error& e) {
+    throw InputError(path.string(), 0, e.what());
+  }
+}
+
+}  // namespace
+
 void write_estimate(const std::filesystem::path& path, const io::DatasetInfo& info, const EstimateResult& result,
                     OutputFormat format) {
   if (format == OutputFormat::aem) {
-    std::vector<AttitudeSample> samples;
-    samples.reserve(result.rows.size());
-    for (const io::EstimateRow& r : result.rows) samples.push_back({r.t, r.q_I_B, r.bias_B});
-    io::AemWriteOptions o;
-    o.inertial_frame = info.reference_frame;
-    o.header_comments = {"hamilton estimate of q_I_B (REF_FRAME_A = inertial, REF_FRAME_B = body)"};
     try {
-      io::write_aem_file(path, samples, info.epoch, o);
+      io::write_aem_file(path, aem_samples(result.rows), info.epoch, aem_options(info));
     } catch (const std::invalid_argument& e) {
       throw InputError(path.string(), 0, e.what());
     }
@@ -240,24 +371,92 @@ void write_estimate(const std::filesystem::path& path, const io::DatasetInfo& in
   }
 }
 
+ResidualWriter::ResidualWriter(const std::filesystem::path& path, const io::DatasetInfo& info)
+    : path_(path),
+      file_([&] {
+        try {
+          return io::AtomicFile(path);
+        } catch (const std::system_error& e) {
+          throw InputError(path.string(), 0, e.what());
+        }
+      }()) {
+  for (const StarTracker& t : info.trackers) tracker_ids_.push_back(t.id);
+  file_.stream() << "t,tracker,index,star_id,res_x,res_y,sigma,nis,rejected,verdict\n";
+}
+
+void ResidualWriter::write(const StarVerdict& s) {
+  line_.clear();
+  static const std::string kUnknown = "?";
+  const std::string& tracker = s.tracker < tracker_ids_.size() ? tracker_ids_[s.tracker] : kUnknown;
+  fmt::format_to(std::back_inserter(line_), "{},{},{},{},{},{},{},{},{},{}\n", s.t, tracker, s.index, s.star_id,
+                 s.residual.x(), s.residual.y(), s.sigma, s.nis, s.rejected ? 1 : 0, s.verdict);
+  file_.stream() << line_;
+}
+
+void ResidualWriter::commit() {
+  try {
+    file_.commit();
+  } catch (const std::system_error& e) {
+    throw InputError(path_.string(), 0, e.what());
+  }
+}
+
 void write_residuals(const std::filesystem::path& path, const io::DatasetInfo& info,
                      const std::vector<StarVerdict>& residuals) {
-  try {
-    io::AtomicFile file(path);
-    std::ostream& out = file.stream();
-    out << "t,tracker,index,star_id,res_x,res_y,sigma,nis,rejected,verdict\n";
-    std::string line;
-    for (const StarVerdict& s : residuals) {
-      line.clear();
-      const std::string& tracker = s.tracker < info.trackers.size() ? info.trackers[s.tracker].id : "?";
-      fmt::format_to(std::back_inserter(line), "{},{},{},{},{},{},{},{},{},{}\n", s.t, tracker, s.index, s.star_id,
-                     s.residual.x(), s.residual.y(), s.sigma, s.nis, s.rejected ? 1 : 0, s.verdict);
-      out << line;
-    }
-    file.commit();
-  } catch (const std::system_error& e) {
-    throw InputError(path.string(), 0, e.what());
+  ResidualWriter writer(path, info);
+  for (const StarVerdict& s : residuals) writer.write(s);
+  writer.commit();
+}
+
+EstimateResult estimate_files(const std::filesystem::path& dir, const EstimateOptions& options,
+                              const std::filesystem::path& out, OutputFormat format,
+                              const std::filesystem::path& residuals, const ProgressFn& progress,
+                              double* read_seconds) {
+  const auto t0 = std::chrono::steady_clock::now();
+  if (progress) progress("reading " + dir.string(), -1.0);
+  if (options.method == Method::batch) {
+    const io::Dataset data = io::load_dataset(dir, io::TruthLoading::skip);
+    if (read_seconds) *read_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    EstimateResult result = run_estimator(data, options, progress);
+    if (progress) progress("writing " + out.string(), -1.0);
+    write_estimate(out, data.info, result, format);
+    if (!residuals.empty()) write_residuals(residuals, data.info, result.residuals);
+    result.rows.clear();
+    result.residuals.clear();
+    return result;
   }
+  const io::DatasetInfo info = io::read_dataset_info(dir);
+  if (read_seconds) *read_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  // Every output goes to its temporary as the rows come; none is published before all are complete.
+  std::optional<io::EstimateWriter> csv;
+  std::vector<AttitudeSample> aem;
+  if (format == OutputFormat::csv) {
+    as_input_error(out, [&] { csv.emplace(out, io::EstimateColumns{.cov_att_offdiag = true}); });
+  }
+  std::optional<ResidualWriter> log;
+  if (!residuals.empty()) log.emplace(residuals, info);
+  EstimateSink sink;
+  sink.row = [&](const io::EstimateRow& r) {
+    if (csv) {
+      as_input_error(out, [&] { csv->write(r); });
+    } else {
+      aem.push_back({r.t, r.q_I_B, r.bias_B});
+    }
+  };
+  if (log) sink.residual = [&](const StarVerdict& s) { log->write(s); };
+  EstimateResult result = run_estimator_streaming(dir, info, options, sink, progress);
+  if (progress) progress("writing " + out.string(), -1.0);
+  if (csv) {
+    as_input_error(out, [&] { csv->commit(); });
+  } else {
+    try {
+      io::write_aem_file(out, aem, info.epoch, aem_options(info));
+    } catch (const std::invalid_argument& e) {
+      throw InputError(out.string(), 0, e.what());
+    }
+  }
+  if (log) log->commit();
+  return result;
 }
 
 }  // namespace hamilton::app

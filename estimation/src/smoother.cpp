@@ -107,63 +107,98 @@ std::vector<SmoothedEpoch> RtsSmoother::smooth() const {
   return out;
 }
 
+namespace {
+
+// A state of the forward pass again between two epochs, with the transition that led to it.
+struct IntervalNode {
+  double t = 0.0;
+  Nominal x;
+  Matrix6d Phi = Matrix6d::Identity();  // from the previous node
+};
+
+}  // namespace
+
+std::size_t RtsSmoother::interval_bytes_per_sample() { return sizeof(IntervalNode) + sizeof(Nominal); }
+
 std::vector<SmoothedEpoch> RtsSmoother::smooth_at(std::span<const GyroSample> gyro,
                                                   const std::vector<SmoothedEpoch>& smoothed) const {
+  std::vector<SmoothedEpoch> out;
+  std::size_t j = 0;
+  smooth_at(
+      [&](GyroSample& g) {
+        if (j == gyro.size()) return false;
+        g = gyro[j++];
+        return true;
+      },
+      smoothed, [&](const SmoothedEpoch& e) { out.push_back(e); });
+  return out;
+}
+
+void RtsSmoother::smooth_at(const std::function<bool(GyroSample&)>& next_gyro,
+                            const std::vector<SmoothedEpoch>& smoothed,
+                            const std::function<void(const SmoothedEpoch&)>& out) const {
   if (smoothed.size() != records_.size()) {
     throw SmootherError("RtsSmoother::smooth_at: `smoothed` must be the result of smooth()");
   }
-  std::vector<SmoothedEpoch> out;
-  if (records_.empty()) return out;
-  const std::size_t ng = gyro.size(), ne = records_.size();
-  std::size_t j = 0;
-  while (j < ng && gyro[j].t < records_[0].t) ++j;
+  if (records_.empty()) return;
+  const std::size_t ne = records_.size();
+  // One sample of look-ahead: the sample that ends an interval also starts the next one.
+  GyroSample g;
+  bool have = next_gyro(g);
+  while (have && g.t < records_[0].t) have = next_gyro(g);
 
-  struct Node {
-    double t = 0.0;
-    Nominal x;
-    Matrix6d Phi = Matrix6d::Identity();  // from the previous node
-  };
-  std::vector<Node> nodes;
+  std::vector<IntervalNode> nodes;
+  std::vector<Nominal> result;
   for (std::size_t k = 0; k < ne; ++k) {
     const EpochRecord& r = records_[k];
-    while (j < ng && gyro[j].t == r.t) {
-      out.push_back(smoothed[k]);
-      out.back().t = gyro[j].t;
-      ++j;
+    while (have && g.t == r.t) {
+      SmoothedEpoch e = smoothed[k];
+      e.t = g.t;
+      out(e);
+      have = next_gyro(g);
     }
     const bool last = k + 1 == ne;
     const double t_end = last ? std::numeric_limits<double>::infinity() : records_[k + 1].t;
+    // Only an interval that ends at a linked epoch has a backward pass, and only it needs its
+    // samples held; the others get the forward prediction, passed on as it is computed.
+    const bool backward = !last && records_[k + 1].linked;
 
     // Forward again from the filtered epoch k, sample by sample, as the MEKF did.
     nodes.clear();
-    nodes.push_back(Node{r.t, Nominal{r.q_I_B, r.bias_B, r.P}, Matrix6d::Identity()});
-    std::size_t jj = j;
+    nodes.push_back(IntervalNode{r.t, Nominal{r.q_I_B, r.bias_B, r.P}, Matrix6d::Identity()});
     bool reached_end = false;
-    while (jj < ng) {
-      const double t0 = nodes.back().t;
-      const double t1 = std::min(gyro[jj].t, t_end);
-      const double dt = t1 - t0;
-      const Nominal& x0 = nodes.back().x;
-      const Eigen::Vector3d w = rotate(gyro_.q_B_G, gyro[jj].omega_G) - x0.b;
+    while (have) {
+      const IntervalNode& n0 = nodes.back();
+      const double t1 = std::min(g.t, t_end);
+      const double dt = t1 - n0.t;
+      const Eigen::Vector3d w = rotate(gyro_.q_B_G, g.omega_G) - n0.x.b;
       const ErrorTransition tr = gyro_error_transition(w, dt, gyro_.arw, gyro_.rrw);
-      Node nd;
+      IntervalNode nd;
       nd.t = t1;
-      nd.x.q = propagate(x0.q, w, dt);
-      nd.x.b = x0.b;
-      nd.x.P = tr.Phi * x0.P * tr.Phi.transpose() + tr.Q;
+      nd.x.q = propagate(n0.x.q, w, dt);
+      nd.x.b = n0.x.b;
+      nd.x.P = tr.Phi * n0.x.P * tr.Phi.transpose() + tr.Q;
       nd.x.P = 0.5 * (nd.x.P + nd.x.P.transpose()).eval();
       nd.Phi = tr.Phi;
-      nodes.push_back(nd);
       if (t1 == t_end) {
+        // The sample at or after the next epoch is not consumed: it belongs to the next interval.
+        nodes.push_back(nd);
         reached_end = true;
         break;
       }
-      ++jj;
+      if (backward) {
+        nodes.push_back(nd);
+      } else {
+        out(to_output(nd.t, nd.x));
+        nodes.back() = nd;
+      }
+      have = next_gyro(g);
     }
+    if (!backward) continue;
     // nodes[1 .. m] are the gyro samples strictly inside (t_k, t_end), then t_end if reached.
     const std::size_t inside = nodes.size() - 1 - (reached_end ? 1 : 0);
-    std::vector<Nominal> result(nodes.size());
-    if (reached_end && records_[k + 1].linked) {
+    result.assign(nodes.size(), Nominal{});
+    if (reached_end) {
       result.back() = from_output(smoothed[k + 1]);
       for (std::size_t s = nodes.size() - 1; s-- > 1;) {
         result[s] = rts_step(nodes[s].x, nodes[s + 1].x, nodes[s + 1].Phi, result[s + 1]);
@@ -171,10 +206,8 @@ std::vector<SmoothedEpoch> RtsSmoother::smooth_at(std::span<const GyroSample> gy
     } else {
       for (std::size_t s = 1; s < nodes.size(); ++s) result[s] = nodes[s].x;
     }
-    for (std::size_t s = 1; s <= inside; ++s) out.push_back(to_output(nodes[s].t, result[s]));
-    j += inside;
+    for (std::size_t s = 1; s <= inside; ++s) out(to_output(nodes[s].t, result[s]));
   }
-  return out;
 }
 
 }  // namespace hamilton

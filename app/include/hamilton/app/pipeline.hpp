@@ -11,6 +11,7 @@
 // columns cov_att_xy, cov_att_xz, cov_att_yz [rad²]), which `hamilton evaluate` uses for the full NEES.
 #pragma once
 
+#include <hamilton/io/atomic_file.hpp>
 #include <hamilton/io/dataset.hpp>
 #include <hamilton/estimation/batch/solver.hpp>
 #include <hamilton/estimation/mekf.hpp>
@@ -83,8 +84,11 @@ struct StarVerdict {
 };
 
 struct EstimateResult {
-  std::vector<io::EstimateRow> rows;     ///< with cov_att_offdiag, time order
-  std::vector<StarVerdict> residuals;   ///< when collect_residuals
+  /// With cov_att_offdiag, time order. Empty when the rows went to an EstimateSink instead
+  /// (run_estimator_streaming, estimate_files); row_count counts them either way.
+  std::vector<io::EstimateRow> rows;
+  std::size_t row_count = 0;             ///< rows produced (written to the sink, or in `rows`)
+  std::vector<StarVerdict> residuals;   ///< when collect_residuals (and no sink took them)
   std::size_t stars_used = 0;            ///< star measurements accepted (or used to initialize)
   std::size_t stars_rejected = 0;        ///< rejected by gating, editing, or as unusable
   std::size_t reinitializations = 0;     ///< MEKF/smoother: attitude re-initializations
@@ -98,8 +102,36 @@ using ProgressFn = std::function<void(std::string_view stage, double fraction)>;
 
 /// Runs one estimator over a loaded dataset. Throws std::invalid_argument (with a message naming
 /// the problem) when the data cannot give an estimate, e.g. no exposure could initialize the
-/// filter.
+/// filter. The MEKF and the smoother run the same loop as run_estimator_streaming (the rows are
+/// identical); this one collects the rows and residuals in the result.
+///
+/// Rows of the MEKF (docs/estimators.md, "Output times"): with OutputTimes::exposures one per
+/// measurement epoch, after its update; with OutputTimes::gyro one per gyro sample time from the
+/// first one at or after the initialization on, the estimate after any update at that time (so
+/// the first row is the initialization itself when the first exposure is at a gyro sample time,
+/// as with the smoother and the batch).
 EstimateResult run_estimator(const io::Dataset& data, const EstimateOptions& options, const ProgressFn& progress = {});
+
+/// Where a streaming run sends its output, each in time order as it is produced.
+struct EstimateSink {
+  std::function<void(const io::EstimateRow&)> row;  ///< required
+  /// Star residuals and verdicts (only when options.collect_residuals); empty: collected in
+  /// EstimateResult::residuals instead.
+  std::function<void(const StarVerdict&)> residual;
+};
+
+/// The MEKF or the smoother over the dataset in `dir` (described by `info`, from
+/// io::read_dataset_info(dir)), reading gyro.csv and stars.csv with the streaming readers,
+/// interleaved in time order, and passing every row to the sink as soon as it is final. Memory:
+/// MEKF: bounded, whatever the record length (a few MB: the readers' one row, the filter state,
+/// one row of look-ahead); smoother: O(measurement epochs) (smoother.hpp; the gyro record is read
+/// twice, for the forward pass and for the rows at gyro times, and never held). Input errors
+/// (InputError) surface when the reading reaches them, possibly after rows went to the sink.
+/// Throws std::invalid_argument for Method::batch (it needs the whole record; use run_estimator)
+/// and in the cases of run_estimator.
+EstimateResult run_estimator_streaming(const std::filesystem::path& dir, const io::DatasetInfo& info,
+                                       const EstimateOptions& options, const EstimateSink& sink,
+                                       const ProgressFn& progress = {});
 
 /// `base` with the gyro model and the trackers of a dataset description.
 MekfParameters mekf_parameters(const io::DatasetInfo& info, MekfParameters base = {});
@@ -117,5 +149,36 @@ void write_estimate(const std::filesystem::path& path, const io::DatasetInfo& in
 /// `t,tracker,index,star_id,res_x,res_y,sigma,nis,rejected,verdict` (tracker as its id; radians).
 void write_residuals(const std::filesystem::path& path, const io::DatasetInfo& info,
                      const std::vector<StarVerdict>& residuals);
+
+/// The residual log of write_residuals, one row at a time: the rows go to the AtomicFile's
+/// temporary as they come and appear under `path` at commit(). Destroyed without commit(), it
+/// leaves nothing. File-system errors are InputError(path, 0, …).
+class ResidualWriter {
+ public:
+  ResidualWriter(const std::filesystem::path& path, const io::DatasetInfo& info);
+  void write(const StarVerdict& s);
+  void commit();
+
+ private:
+  std::filesystem::path path_;
+  std::vector<std::string> tracker_ids_;
+  io::AtomicFile file_;
+  std::string line_;
+};
+
+/// `hamilton estimate` for one dataset directory: reads dataset.json, runs the estimator and
+/// writes `out` (and the residual log to `residuals` unless it is empty), every output staged in
+/// its temporary and published only when all are complete (estimate first). The MEKF and the
+/// smoother stream from the input files to the outputs (run_estimator_streaming): the CSV
+/// estimate and the residual log are written row by row, so the MEKF's memory does not grow with
+/// the record. The AEM's header states START_TIME and STOP_TIME (the first and last epoch)
+/// before the data, so an AEM is formatted at the end from the rows kept as AttitudeSamples
+/// (about 80 bytes each). The batch loads the whole dataset (io::load_dataset without truth).
+/// Returns the result without rows; `read_seconds` gets the time spent reading dataset.json (and,
+/// for the batch, the data).
+EstimateResult estimate_files(const std::filesystem::path& dir, const EstimateOptions& options,
+                              const std::filesystem::path& out, OutputFormat format,
+                              const std::filesystem::path& residuals, const ProgressFn& progress = {},
+                              double* read_seconds = nullptr);
 
 }  // namespace hamilton::app

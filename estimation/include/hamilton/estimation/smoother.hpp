@@ -20,9 +20,13 @@
 // F. L. Markley, J. L. Crassidis, "Fundamentals of Spacecraft Attitude Determination and
 // Control", Springer 2014, ch. 6 (MEKF, reset).
 //
-// Memory: one EpochRecord per measurement epoch (bytes_per_epoch(), about 1 KB: three 6×6
-// matrices, two nominal states, the time); 86,400 epochs (a day of 1 Hz exposures, any gyro
-// rate) ≈ 85 MB. Time: linear in the number of epochs (one 6×6 solve per epoch).
+// Memory (O(N) in the number N of measurement epochs, whatever the gyro rate; measured in
+// docs/benchmarks.md): one EpochRecord per measurement epoch (bytes_per_epoch() = 960 bytes on
+// x86-64: three 6×6 matrices, two nominal states, the time), plus one SmoothedEpoch (352 bytes)
+// per epoch for the result of smooth(); 86,400 epochs (a day of 1 Hz exposures) ≈ 113 MB. No
+// gyro sample and no star is stored: smooth_at() reads the gyro record again as a stream and
+// holds only the samples of one interval between two epochs. Time: linear in the number of
+// epochs (one 6×6 solve per epoch) and, for smooth_at(), in the number of gyro samples.
 //
 // Re-initialization: an epoch at which the MEKF re-initialized the attitude (MekfEpoch::linked
 // false) discarded its prior; the smoother treats it as the start of a new segment. The epoch
@@ -37,6 +41,7 @@
 #include <Eigen/Core>
 
 #include <cstddef>
+#include <functional>
 #include <span>
 #include <stdexcept>
 #include <utility>
@@ -101,9 +106,20 @@ class RtsSmoother {
   /// Φ is the product of those steps). Before an unlinked epoch (a re-initialization) the
   /// samples get the forward prediction from epoch k. Samples after the last epoch get the
   /// forward prediction from it; samples before the first epoch are not output. A gyro sample at
-  /// an epoch time gets that epoch's smoothed estimate. Memory: one interval at a time.
+  /// an epoch time gets that epoch's smoothed estimate.
   std::vector<SmoothedEpoch> smooth_at(std::span<const GyroSample> gyro,
                                        const std::vector<SmoothedEpoch>& smoothed) const;
+
+  /// smooth_at() over a stream: `next_gyro` fills in the next gyro sample (increasing time) and
+  /// returns false at the end; `out` receives each smoothed estimate, in time order, as soon as
+  /// its interval is done. Memory: the gyro samples strictly inside one interval between two
+  /// linked epochs (interval_bytes_per_sample() each), for the backward pass over them; samples
+  /// before an unlinked epoch or after the last one are passed on one at a time. The raw record
+  /// is never held.
+  void smooth_at(const std::function<bool(GyroSample&)>& next_gyro, const std::vector<SmoothedEpoch>& smoothed,
+                 const std::function<void(const SmoothedEpoch&)>& out) const;
+  /// What smooth_at() holds per gyro sample of the interval in progress [bytes].
+  static std::size_t interval_bytes_per_sample();
 
  private:
   GyroModel gyro_;
