@@ -212,17 +212,17 @@ constexpr long kHour = 3600, kDay = 86400, kWeek = 7 * kDay, kMonth = 30 * kDay;
 
 // In order of increasing memory, so that maxrss_MB is each case's own where it matters.
 BENCHMARK_CAPTURE(Streaming, MekfExposures, app::Method::mekf, app::OutputTimes::exposures)
-    ->Arg(kHour)->Arg(kDay)->Arg(kWeek)->Arg(kMonth)->Unit(benchmark::kSecond)->Iterations(1);
+    ->Arg(kHour)->Arg(kDay)->Arg(kWeek)->Arg(kMonth)->Unit(benchmark::kSecond)->Iterations(1)->UseRealTime();
 BENCHMARK_CAPTURE(Streaming, MekfGyro, app::Method::mekf, app::OutputTimes::gyro)
-    ->Arg(kHour)->Arg(kDay)->Arg(kWeek)->Unit(benchmark::kSecond)->Iterations(1);
+    ->Arg(kHour)->Arg(kDay)->Arg(kWeek)->Unit(benchmark::kSecond)->Iterations(1)->UseRealTime();
 BENCHMARK_CAPTURE(Streaming, SmootherExposures, app::Method::smoother, app::OutputTimes::exposures)
-    ->Arg(kHour)->Arg(kDay)->Arg(kWeek)->Unit(benchmark::kSecond)->Iterations(1);
+    ->Arg(kHour)->Arg(kDay)->Arg(kWeek)->Unit(benchmark::kSecond)->Iterations(1)->UseRealTime();
 BENCHMARK_CAPTURE(Streaming, SmootherGyro, app::Method::smoother, app::OutputTimes::gyro)
-    ->Arg(kHour)->Arg(kDay)->Unit(benchmark::kSecond)->Iterations(1);
+    ->Arg(kHour)->Arg(kDay)->Unit(benchmark::kSecond)->Iterations(1)->UseRealTime();
 BENCHMARK_CAPTURE(InMemory, MekfExposures, app::Method::mekf, app::OutputTimes::exposures)
-    ->Arg(kHour)->Arg(kDay)->Unit(benchmark::kSecond)->Iterations(1);
+    ->Arg(kHour)->Arg(kDay)->Unit(benchmark::kSecond)->Iterations(1)->UseRealTime();
 BENCHMARK_CAPTURE(InMemory, MekfGyro, app::Method::mekf, app::OutputTimes::gyro)
-    ->Arg(kHour)->Arg(kDay)->Unit(benchmark::kSecond)->Iterations(1);
+    ->Arg(kHour)->Arg(kDay)->Unit(benchmark::kSecond)->Iterations(1)->UseRealTime();
 
 }  // namespace
 

@@ -21,9 +21,9 @@
 // Control", Springer 2014, ch. 6 (MEKF, reset).
 //
 // Memory (O(N) in the number N of measurement epochs, whatever the gyro rate; measured in
-// docs/benchmarks.md): one EpochRecord per measurement epoch (bytes_per_epoch() = 960 bytes on
-// x86-64: three 6×6 matrices, two nominal states, the time), plus one SmoothedEpoch (352 bytes)
-// per epoch for the result of smooth(); 86,400 epochs (a day of 1 Hz exposures) ≈ 113 MB. No
+// docs/benchmarks.md): one EpochRecord per measurement epoch (bytes_per_epoch() = 992 bytes on
+// x86-64: three 6×6 matrices, two nominal states, the time), plus one SmoothedEpoch (368 bytes)
+// per epoch for the result of smooth(); 86,400 epochs (a day of 1 Hz exposures) ≈ 118 MB. No
 // gyro sample and no star is stored: smooth_at() reads the gyro record again as a stream and
 // holds only the samples of one interval between two epochs. Time: linear in the number of
 // epochs (one 6×6 solve per epoch) and, for smooth_at(), in the number of gyro samples.
