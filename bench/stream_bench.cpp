@@ -17,7 +17,8 @@
 // memory (the simulator needs ~1 min per simulated day at its truth sub-stepping, too slow for
 // 30 d): a constant body rate, a 10 Hz gyro with white noise and a constant bias, one tracker
 // with 5 stars every 10 s (σ = 5e-5 rad). 30 d is 25.9 M gyro rows (≈ 1.5 GB of CSV) in the
-// system's temporary directory; every dataset is removed at exit. Run in Release:
+// system's temporary directory; every dataset is removed at exit (unless HAMILTON_BENCH_STREAM_DIR
+// names a directory to keep them in). Run in Release:
 //   cmake --build build --target bench_stream && build/bench/bench_stream
 // or one case: --benchmark_filter='Mekf.*/86400'.
 #include <hamilton/app/pipeline.hpp>
@@ -92,9 +93,15 @@ constexpr double kStarPeriod = 10.0;
 constexpr int kStarsPerExposure = 5;
 constexpr double kStarSigma = 5e-5;
 
+// HAMILTON_BENCH_STREAM_DIR=DIR keeps the datasets in DIR (made if missing, never removed), e.g.
+// to run `hamilton estimate` on them; otherwise they go to a temporary directory removed at exit.
+const char* keep_dir() { return std::getenv("HAMILTON_BENCH_STREAM_DIR"); }
+
 fs::path root() {
   static const fs::path r = [] {
-    fs::path p = fs::temp_directory_path() / ("hamilton_bench_stream_" + std::to_string(::getpid()));
+    fs::path p = keep_dir() != nullptr
+                     ? fs::path(keep_dir())
+                     : fs::temp_directory_path() / ("hamilton_bench_stream_" + std::to_string(::getpid()));
     fs::create_directories(p);
     return p;
   }();
@@ -103,6 +110,7 @@ fs::path root() {
 
 struct Cleanup {
   ~Cleanup() {
+    if (keep_dir() != nullptr) return;
     std::error_code ec;
     fs::remove_all(root(), ec);
   }
@@ -113,6 +121,8 @@ fs::path dataset(double seconds) {
   static std::map<double, fs::path> made;
   if (const auto it = made.find(seconds); it != made.end()) return it->second;
   const fs::path dir = root() / ("d" + std::to_string(static_cast<long>(seconds)));
+  // A kept dataset is complete when its dataset.json exists (written last).
+  if (keep_dir() != nullptr && fs::exists(dir / "dataset.json")) return made[seconds] = dir;
   fs::create_directories(dir);
   io::DatasetInfo info;
   info.name = "bench-stream";
@@ -223,6 +233,55 @@ BENCHMARK_CAPTURE(InMemory, MekfExposures, app::Method::mekf, app::OutputTimes::
     ->Arg(kHour)->Arg(kDay)->Unit(benchmark::kSecond)->Iterations(1)->UseRealTime();
 BENCHMARK_CAPTURE(InMemory, MekfGyro, app::Method::mekf, app::OutputTimes::gyro)
     ->Arg(kHour)->Arg(kDay)->Unit(benchmark::kSecond)->Iterations(1)->UseRealTime();
+
+// dataset.json at the size limit (kMaxJsonBytes) with its bulk under an unknown key: a flat array
+// of 8 M zeros, or the same zeros spread over arrays nested 63 deep. Issue 12 measured 1.4 GB and
+// 3.7 GB for these before the reader skipped unknown keys. The text itself (16 MiB) is allocated
+// before the measurement.
+std::string big_dataset_json(bool nested) {
+  const std::string head =
+      "{\"format\": \"hamilton-dataset/1\", \"name\": \"x\", \"epoch\": \"2026-03-20T00:00:00Z\",\n"
+      "\"reference_frame\": \"ICRF\", \"gyro\": {\"file\": \"gyro.csv\", \"arw\": 1e-6, \"rrw\": 1e-9},\n"
+      "\"star_trackers\": [{\"id\": \"st1\", \"q_body_sensor\": [0, 0, 0, 1], \"sigma\": 5e-5}],\n"
+      "\"stars\": {\"file\": \"stars.csv\"},\n\"unknown\": ";
+  const std::size_t room = io::kMaxJsonBytes - head.size() - 256;
+  std::string body;
+  body.reserve(room + 256);
+  if (!nested) {
+    body = "[0";
+    while (body.size() + 3 < room) body += ",0";
+    body += "]";
+  } else {
+    // 63 levels: each holds a run of zeros and the next level.
+    const int levels = 63;
+    const std::size_t per_level = room / static_cast<std::size_t>(levels) / 2;
+    for (int l = 0; l < levels; ++l) {
+      body += "[0";
+      for (std::size_t i = 0; i < per_level; ++i) body += ",0";
+      body += ",";
+    }
+    body += "0";
+    body += std::string(static_cast<std::size_t>(levels), ']');
+  }
+  return head + body + "\n}\n";
+}
+
+void DatasetJsonUnknownKey(benchmark::State& state, bool nested) {
+  const std::string text = big_dataset_json(nested);
+  std::size_t peak = 0;
+  for (auto _ : state) {
+    const std::size_t base = g_live.load();
+    g_peak.store(base);
+    const io::DatasetInfo info = io::parse_dataset_info(text);
+    benchmark::DoNotOptimize(info.name.data());
+    peak = g_peak.load() - base;
+  }
+  state.counters["bytes"] = static_cast<double>(text.size());
+  state.counters["peak_heap_MB"] = static_cast<double>(peak) / 1e6;
+  state.counters["maxrss_MB"] = maxrss_mb();
+}
+BENCHMARK_CAPTURE(DatasetJsonUnknownKey, flat, false)->Unit(benchmark::kMillisecond)->Iterations(3)->UseRealTime();
+BENCHMARK_CAPTURE(DatasetJsonUnknownKey, nested63, true)->Unit(benchmark::kMillisecond)->Iterations(3)->UseRealTime();
 
 }  // namespace
 
