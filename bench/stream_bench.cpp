@@ -14,9 +14,9 @@
 // so far).
 //
 // The datasets are synthetic, written here with io::GyroWriter / io::StarWriter in bounded
-// memory (the simulator needs ~1 min per simulated day at its truth sub-stepping, too slow for
-// 30 d): a constant body rate, a 10 Hz gyro with white noise and a constant bias, one tracker
-// with 5 stars every 10 s (σ = 5e-5 rad). 30 d is 25.9 M gyro rows (≈ 1.5 GB of CSV) in the
+// memory (the simulator, with its truth sub-steps and catalog queries, is far slower and also
+// writes truth.csv): a constant body rate, a 10 Hz gyro with white noise and a constant bias, one
+// tracker with 5 stars every 10 s (σ = 5e-5 rad). 30 d is 25.9 M gyro rows (≈ 1.9 GB of CSV) in the
 // system's temporary directory; every dataset is removed at exit (unless HAMILTON_BENCH_STREAM_DIR
 // names a directory to keep them in). Run in Release:
 //   cmake --build build --target bench_stream && build/bench/bench_stream
