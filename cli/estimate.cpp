@@ -3,6 +3,7 @@
 #include <hamilton/app/progress.hpp>
 
 #include <hamilton/io/dataset.hpp>
+#include <hamilton/io/file_checks.hpp>
 #include <hamilton/core/input_error.hpp>
 
 #include <fmt/core.h>
@@ -14,6 +15,7 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -64,6 +66,7 @@ struct Job {
 // The manifest lists one dataset directory per line; blank lines and '#' comments are skipped, and
 // relative paths are relative to the manifest's own directory (so a manifest travels with its data).
 std::vector<std::string> read_manifest(const std::filesystem::path& file) {
+  io::check_regular_input(file);  // a FIFO would block the open
   std::ifstream in(file);
   if (!in) throw InputError(file.string(), 0, "cannot open the manifest");
   std::vector<std::string> dirs;
@@ -107,8 +110,11 @@ Outcome run_one(const Job& job, const app::EstimateOptions& options, app::Output
     o.result = app::run_estimator(data, options, [&](std::string_view stage, double f) { progress.update(stage, f); });
     t0 = std::chrono::steady_clock::now();
     progress.update("writing " + o.out, -1.0);
-    app::write_estimate(job.out, data.info, o.result, format);
-    if (!residuals.empty()) app::write_residuals(residuals, data.info, o.result.residuals);
+    // All or nothing: both files are complete before either is published, the estimate last.
+    io::OutputSet outputs;
+    if (!residuals.empty()) app::stage_residuals(outputs, residuals, data.info, o.result.residuals);
+    app::stage_estimate(outputs, job.out, data.info, o.result, format);
+    app::commit_outputs(outputs, job.out);
     o.write_seconds = seconds_since(t0);
     progress.done();
     o.ok = true;
@@ -117,6 +123,49 @@ Outcome run_one(const Job& job, const app::EstimateOptions& options, app::Output
     o.error = e.what();
   }
   return o;
+}
+
+// The files a dataset directory contributes to a run: dataset.json and, when it can be read, the
+// files it names (a dataset.json that cannot be read fails its own job later, with its error).
+void add_dataset_inputs(std::vector<io::RunPath>& inputs, const std::filesystem::path& dir) {
+  const std::string of = " of " + dir.string();
+  inputs.push_back({"the dataset.json" + of, dir / "dataset.json"});
+  try {
+    const io::DatasetInfo info = io::read_dataset_info(dir);
+    inputs.push_back({"the gyro file" + of, dir / info.gyro_file});
+    inputs.push_back({"the stars file" + of, dir / info.stars_file});
+    if (info.truth_file) inputs.push_back({"the truth file" + of, dir / *info.truth_file});
+  } catch (const InputError&) {
+  }
+}
+
+// Usage checks on the files of the run, before any data is read or written: every output can be
+// written, and none is an input of the run or another output (compared by device and inode).
+// Returns the exit code, 0 when the run may go on.
+int check_run_files(const EstimateCliOptions& c, const std::vector<Job>& jobs) {
+  if (c.out == "-" && c.json) {
+    fmt::print(stderr, "hamilton estimate: error: --out - and --json would both write to standard output\n");
+    return 2;
+  }
+  std::vector<io::RunPath> outputs;
+  for (const Job& job : jobs) outputs.push_back({c.out.empty() ? "the output" : "--out", job.out});
+  if (!c.residuals.empty()) outputs.push_back({"--residuals", c.residuals});
+  for (const io::RunPath& out : outputs) {
+    if (out.path == "-") continue;
+    if (const std::optional<std::string> problem = io::output_file_problem(out.path)) {
+      fmt::print(stderr, "hamilton estimate: error: {} '{}' {}; give a file name\n", out.role, out.path.string(), *problem);
+      return 2;
+    }
+  }
+  std::vector<io::RunPath> inputs;
+  if (!c.manifest.empty()) inputs.push_back({"--manifest", c.manifest});
+  for (const Job& job : jobs) add_dataset_inputs(inputs, job.dataset);
+  if (const std::optional<std::string> conflict = io::find_output_conflict(inputs, outputs)) {
+    fmt::print(stderr, "hamilton estimate: error: {}; an output must not overwrite an input or another output\n",
+               *conflict);
+    return 2;
+  }
+  return 0;
 }
 
 int run_estimate(const EstimateCliOptions& c) {
@@ -160,6 +209,7 @@ int run_estimate(const EstimateCliOptions& c) {
     }
     jobs.push_back(std::move(job));
   }
+  if (const int code = check_run_files(c, jobs); code != 0) return code;
   if (!c.out_dir.empty()) std::filesystem::create_directories(c.out_dir);
 
   app::EstimateOptions options = c.estimate;
@@ -212,7 +262,7 @@ int run_estimate(const EstimateCliOptions& c) {
     }
     j["datasets"] = std::move(list);
     fmt::print("{}\n", j.dump(2));
-  } else if (!c.quiet || several) {
+  } else if ((!c.quiet || several) && c.out != "-") {  // with --out -, stdout carries the estimate
     for (const Outcome& o : outcomes) {
       if (o.ok) {
         fmt::print("{}: {} → {}: {} rows; {}; read {:.2f} s, {} {:.2f} s, write {:.2f} s\n", o.dataset, c.method, o.out,
@@ -238,7 +288,7 @@ void add_estimate(CLI::App& app, Registry& registry) {
   sub->add_option("--method", o->method, "Estimator")
       ->check(CLI::IsMember({"mekf", "smoother", "batch"}))
       ->capture_default_str();
-  sub->add_option("--out", o->out, "Output file (one dataset)");
+  sub->add_option("--out", o->out, "Output file (one dataset); - for standard output");
   sub->add_option("--out-dir", o->out_dir, "Output directory: DIR/<dataset name>.csv (or .aem) per dataset");
   sub->add_option("--at", o->at, "Output times: every exposure time, or every gyro sample time")
       ->check(CLI::IsMember({"exposures", "gyro"}))

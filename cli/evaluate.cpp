@@ -2,6 +2,7 @@
 #include <hamilton/app/report.hpp>
 
 #include <hamilton/io/dataset.hpp>
+#include <hamilton/io/file_checks.hpp>
 #include <hamilton/evaluation/evaluate.hpp>
 
 #include <fmt/core.h>
@@ -26,6 +27,32 @@ struct EvaluateOptions {
 
 nlohmann::json vec_json(const Eigen::Vector3d& v) { return nlohmann::json::array({v.x(), v.y(), v.z()}); }
 
+// The plots that --plot writes (app/report.hpp names them after the estimate file's stem) must not
+// replace an input of the run. Returns the exit code, 0 when the run may go on.
+int check_plot_files(const EvaluateOptions& o, const std::filesystem::path& truth) {
+  if (o.plot_dir.empty()) return 0;
+  std::vector<io::RunPath> inputs = {{"the dataset.json", std::filesystem::path(o.dataset) / "dataset.json"},
+                                     {"the truth file", truth},
+                                     {"the estimate FILE", o.estimate}};
+  if (!o.residuals.empty()) inputs.push_back({"--residuals", o.residuals});
+  std::vector<io::RunPath> outputs;
+  const std::string stem = std::filesystem::path(o.estimate).stem().string();
+  for (const char* kind : {"attitude-error", "bias", "residuals", "nees"}) {
+    outputs.push_back({"the plot", std::filesystem::path(o.plot_dir) / (stem + "-" + kind + ".svg")});
+  }
+  for (const io::RunPath& out : outputs) {
+    if (const std::optional<std::string> problem = io::output_file_problem(out.path)) {
+      fmt::print(stderr, "hamilton evaluate: error: {} '{}' {}\n", out.role, out.path.string(), *problem);
+      return 2;
+    }
+  }
+  if (const std::optional<std::string> conflict = io::find_output_conflict(inputs, outputs)) {
+    fmt::print(stderr, "hamilton evaluate: error: {}; a plot must not overwrite an input\n", *conflict);
+    return 2;
+  }
+  return 0;
+}
+
 int run_evaluate(const EvaluateOptions& o) {
   const std::filesystem::path dir(o.dataset);
   const io::DatasetInfo info = io::read_dataset_info(dir);
@@ -34,6 +61,10 @@ int run_evaluate(const EvaluateOptions& o) {
                (dir / "dataset.json").string());
     return 1;
   }
+  // Refused before anything else is read: a FIFO in place of the estimate would block.
+  io::check_regular_input(o.estimate);
+  if (!o.residuals.empty()) io::check_regular_input(o.residuals);
+  if (const int code = check_plot_files(o, dir / *info.truth_file); code != 0) return code;
   // With plots, the evaluation behind them gives the numbers too (one pass over the files, not two).
   EvaluationPlots plots;
   if (!o.plot_dir.empty()) {

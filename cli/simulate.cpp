@@ -2,6 +2,7 @@
 
 #include <hamilton/sky/catalog.hpp>
 #include <hamilton/core/input_error.hpp>
+#include <hamilton/io/file_checks.hpp>
 #include <hamilton/sim/simulate.hpp>
 
 #include <fmt/core.h>
@@ -11,6 +12,8 @@
 #include <filesystem>
 #include <optional>
 #include <string>
+#include <system_error>
+#include <vector>
 
 namespace hamilton::cli {
 
@@ -41,7 +44,42 @@ std::optional<sim::Scenario> resolve(const std::string& arg, int& exit_code) {
     exit_code = 2;
     return std::nullopt;
   }
+  io::check_regular_input(arg);  // a FIFO would block the reader's open
   return sim::read_scenario(arg);
+}
+
+// The files simulate writes into --out DIR (sim::write_simulation) must be writable and must not
+// replace its own inputs (the scenario file, the catalog). Returns the exit code, 0 to go on.
+int check_output_dir(const SimulateOptions& o) {
+  const std::filesystem::path dir(o.out);
+  std::error_code ec;
+  if (std::filesystem::exists(dir, ec) && !std::filesystem::is_directory(dir, ec)) {
+    fmt::print(stderr, "hamilton simulate: error: --out '{}' exists and is not a directory\n", o.out);
+    return 2;
+  }
+  std::vector<io::RunPath> outputs;
+  for (const char* name : {"false_stars.csv", "outages.csv", "simulation.json", "gyro.csv", "stars.csv", "truth.csv",
+                           "dataset.json"}) {
+    outputs.push_back({"the output", dir / name});
+  }
+  for (const io::RunPath& out : outputs) {
+    // A dataset is regular files: a FIFO or a device inside DIR is refused like a directory there.
+    std::optional<std::string> problem = io::output_file_problem(out.path);
+    if (!problem && std::filesystem::exists(out.path, ec)) problem = io::input_file_problem(out.path);
+    if (problem) {
+      fmt::print(stderr, "hamilton simulate: error: {} '{}' {}; a dataset is made of regular files\n", out.role,
+                 out.path.string(), *problem);
+      return 2;
+    }
+  }
+  std::vector<io::RunPath> inputs;
+  if (std::filesystem::exists(o.scenario, ec)) inputs.push_back({"the scenario file", o.scenario});
+  if (!o.catalog.empty()) inputs.push_back({"--catalog", o.catalog});
+  if (const std::optional<std::string> conflict = io::find_output_conflict(inputs, outputs)) {
+    fmt::print(stderr, "hamilton simulate: error: {}; an output must not overwrite an input\n", *conflict);
+    return 2;
+  }
+  return 0;
 }
 
 int run_simulate(const SimulateOptions& o) {
@@ -52,6 +90,10 @@ int run_simulate(const SimulateOptions& o) {
   if (o.scenario.empty()) {
     fmt::print(stderr, "hamilton simulate: error: SCENARIO is required (a built-in name, see --list, or a JSON file)\n");
     return 2;
+  }
+  // The files of the run are checked before the scenario is read (the scenario may be one of them).
+  if (!o.print_scenario && !o.out.empty()) {
+    if (const int code = check_output_dir(o); code != 0) return code;
   }
   int code = 0;
   const std::optional<sim::Scenario> scenario = resolve(o.scenario, code);
@@ -64,6 +106,9 @@ int run_simulate(const SimulateOptions& o) {
     fmt::print(stderr, "hamilton simulate: error: --out DIR is required\n");
     return 2;
   }
+  // A missing catalog is reported by the loader (with where it looked); other kinds of file here.
+  std::error_code ec;
+  if (!o.catalog.empty() && std::filesystem::exists(o.catalog, ec)) io::check_regular_input(o.catalog);
   const sky::Catalog catalog = o.catalog.empty() ? sky::Catalog::load() : sky::Catalog::load(o.catalog);
   const sim::SimulatedDataset data = sim::simulate(*scenario, catalog, o.seed);
   sim::write_simulation(o.out, *scenario, data);

@@ -215,36 +215,55 @@ EstimateResult run_estimator(const io::Dataset& data, const EstimateOptions& opt
   return result;
 }
 
-void write_estimate(const std::filesystem::path& path, const io::DatasetInfo& info, const EstimateResult& result,
-                    OutputFormat format) {
-  if (format == OutputFormat::aem) {
-    std::vector<AttitudeSample> samples;
-    samples.reserve(result.rows.size());
-    for (const io::EstimateRow& r : result.rows) samples.push_back({r.t, r.q_I_B, r.bias_B});
-    io::AemWriteOptions o;
-    o.inertial_frame = info.reference_frame;
-    o.header_comments = {"hamilton estimate of q_I_B (REF_FRAME_A = inertial, REF_FRAME_B = body)"};
-    try {
-      io::write_aem_file(path, samples, info.epoch, o);
-    } catch (const std::invalid_argument& e) {
-      throw InputError(path.string(), 0, e.what());
-    }
-    return;
-  }
+namespace {
+
+// "-" is the program's name for standard output.
+io::AtomicFile& stage_output(io::OutputSet& outputs, const std::filesystem::path& path) {
+  return path == "-" ? outputs.add(io::AtomicFile::standard_output()) : outputs.stage(path);
+}
+
+}  // namespace
+
+void stage_estimate(io::OutputSet& outputs, const std::filesystem::path& path, const io::DatasetInfo& info,
+                    const EstimateResult& result, OutputFormat format) {
   try {
-    io::EstimateWriter writer(path, {.cov_att_offdiag = true});
+    if (format == OutputFormat::aem) {
+      std::vector<AttitudeSample> samples;
+      samples.reserve(result.rows.size());
+      for (const io::EstimateRow& r : result.rows) samples.push_back({r.t, r.q_I_B, r.bias_B});
+      io::AemWriteOptions o;
+      o.inertial_frame = info.reference_frame;
+      o.header_comments = {"hamilton estimate of q_I_B (REF_FRAME_A = inertial, REF_FRAME_B = body)"};
+      // Formatted before the file is staged: invalid rows leave nothing behind.
+      std::string text;
+      try {
+        text = io::format_aem(samples, info.epoch, o);
+      } catch (const std::invalid_argument& e) {
+        throw InputError(path.string(), 0, e.what());
+      }
+      stage_output(outputs, path).stream().write(text.data(), static_cast<std::streamsize>(text.size()));
+      return;
+    }
+    io::EstimateWriter writer(path == "-" ? io::AtomicFile::standard_output() : io::AtomicFile(path),
+                              {.cov_att_offdiag = true});
     for (const io::EstimateRow& r : result.rows) writer.write(r);
-    writer.commit();
+    writer.stage(outputs);
   } catch (const std::system_error& e) {
     throw InputError(path.string(), 0, e.what());
   }
 }
 
-void write_residuals(const std::filesystem::path& path, const io::DatasetInfo& info,
+void write_estimate(const std::filesystem::path& path, const io::DatasetInfo& info, const EstimateResult& result,
+                    OutputFormat format) {
+  io::OutputSet outputs;
+  stage_estimate(outputs, path, info, result, format);
+  commit_outputs(outputs, path);
+}
+
+void stage_residuals(io::OutputSet& outputs, const std::filesystem::path& path, const io::DatasetInfo& info,
                      const std::vector<StarVerdict>& residuals) {
   try {
-    io::AtomicFile file(path);
-    std::ostream& out = file.stream();
+    std::ostream& out = stage_output(outputs, path).stream();
     out << "t,tracker,index,star_id,res_x,res_y,sigma,nis,rejected,verdict\n";
     std::string line;
     for (const StarVerdict& s : residuals) {
@@ -254,9 +273,23 @@ void write_residuals(const std::filesystem::path& path, const io::DatasetInfo& i
                      s.residual.x(), s.residual.y(), s.sigma, s.nis, s.rejected ? 1 : 0, s.verdict);
       out << line;
     }
-    file.commit();
   } catch (const std::system_error& e) {
     throw InputError(path.string(), 0, e.what());
+  }
+}
+
+void write_residuals(const std::filesystem::path& path, const io::DatasetInfo& info,
+                     const std::vector<StarVerdict>& residuals) {
+  io::OutputSet outputs;
+  stage_residuals(outputs, path, info, residuals);
+  commit_outputs(outputs, path);
+}
+
+void commit_outputs(io::OutputSet& outputs, const std::filesystem::path& name) {
+  try {
+    outputs.commit_all();
+  } catch (const std::system_error& e) {
+    throw InputError(name.string(), 0, e.what());
   }
 }
 

@@ -1,4 +1,5 @@
 #include <hamilton/io/csv.hpp>
+#include <hamilton/io/file_checks.hpp>
 #include <hamilton/core/input_error.hpp>
 #include <hamilton/internal/text.hpp>
 
@@ -63,6 +64,8 @@ std::string join(const std::vector<std::string>& names) {
   return out;
 }
 
+constexpr std::string_view kBareCrMessage = "line ends with a bare CR (old Mac line ends); use LF or CRLF line ends";
+
 bool contains(const std::vector<std::string>& names, std::string_view name) {
   return std::find(names.begin(), names.end(), name) != names.end();
 }
@@ -72,16 +75,14 @@ bool contains(const std::vector<std::string>& names, std::string_view name) {
 Reader::Reader(std::istream& in, std::string file_name) : in_(&in), file_name_(std::move(file_name)) {}
 
 Reader Reader::open(const std::filesystem::path& file) {
-  // An ifstream opens a directory without complaint on Linux and then reads nothing.
-  std::error_code dir_ec;
-  if (std::filesystem::is_directory(file, dir_ec)) throw InputError(file.string(), 0, "is a directory, not a file");
+  // stat before open: an ifstream opens a directory without complaint on Linux and then reads
+  // nothing, and opening a FIFO blocks until a writer appears.
+  check_regular_input(file);
   auto stream = std::make_unique<std::ifstream>(file, std::ios::binary);
   if (!stream->is_open()) {
     const int err = errno;
-    std::error_code ec;
-    std::string why = std::filesystem::exists(file, ec) ? std::string("cannot open file")
-                                                        : std::string("file not found");
-    if (err != 0 && why == "cannot open file") why += std::string(": ") + std::strerror(err);
+    std::string why = "cannot open file";
+    if (err != 0) why += std::string(": ") + std::strerror(err);
     throw InputError(file.string(), 0, why);
   }
   Reader r(*stream, file.string());
@@ -106,6 +107,9 @@ bool Reader::read_line() {
       if (block_end_ == 0) {
         if (!any) return false;
         ++line_;
+        // A '\r' before the end: the file uses CR alone as its line break, and there is no '\n'.
+        const std::size_t cr = line_text_.find('\r');
+        if (cr != std::string::npos && cr + 1 < line_text_.size()) fail(kBareCrMessage);
         fail("truncated last line (no line break at the end of the file)");
       }
     }
@@ -116,6 +120,8 @@ bool Reader::read_line() {
     const std::size_t take = nl ? static_cast<std::size_t>(static_cast<const char*>(nl) - begin) : available;
     if (line_text_.size() + take > kMaxLineLength) {
       ++line_;
+      // Old Mac files end lines with CR alone: to a reader that splits at '\n' they are one long line.
+      if (line_text_.find('\r') != std::string::npos || std::memchr(begin, '\r', take) != nullptr) fail(kBareCrMessage);
       fail(fmt::format("line longer than {} bytes", kMaxLineLength));
     }
     line_text_.append(begin, take);

@@ -1,6 +1,7 @@
 // dataset.json (DatasetInfo: parse, check, format, read, write) and whole datasets
 // (load_dataset, write_dataset).
 #include <hamilton/io/dataset.hpp>
+#include <hamilton/io/file_checks.hpp>
 #include <hamilton/internal/text.hpp>
 
 #include <hamilton/internal/json_lines.hpp>
@@ -227,8 +228,8 @@ ParsedDocument parse_document(std::string_view text, const std::string& file_nam
 }
 
 std::string read_whole_file(const std::filesystem::path& file) {
-  std::error_code dir_ec;
-  if (std::filesystem::is_directory(file, dir_ec)) throw InputError(file.string(), 0, "is a directory, not a file");
+  // stat before open: an ifstream opens a directory without complaint, and a FIFO blocks.
+  check_regular_input(file);
   std::ifstream in(file, std::ios::binary);
   if (!in.is_open()) {
     std::error_code ec;
@@ -261,11 +262,16 @@ DatasetInfo read_dataset_info(const std::filesystem::path& dir) {
   const std::string text = read_whole_file(file);
   ParsedDocument doc = parse_document(text, file.string());
   auto check_exists = [&](const std::string& name, const std::string& pointer, const std::string& key) {
-    std::error_code ec;
-    if (!std::filesystem::is_regular_file(dir / name, ec)) {
+    const std::optional<std::string> problem = input_file_problem(dir / name);
+    if (problem) {
       const auto it = doc.lines.find(pointer);
-      throw InputError(file.string(), it == doc.lines.end() ? 0 : it->second,
-                       fmt::format("{}: file {} not found in {}", key, internal::quote(name), dir.string()));
+      const std::string quoted = internal::quote(name);
+      const std::string what =
+          *problem == "file not found" ? fmt::format("file {} not found in {}", quoted, dir.string())
+          : problem->starts_with("is a ") && *problem != "is a dangling symbolic link"
+              ? fmt::format("{} in {} {}, not a regular file", quoted, dir.string(), *problem)
+              : fmt::format("{} in {} {}", quoted, dir.string(), *problem);
+      throw InputError(file.string(), it == doc.lines.end() ? 0 : it->second, fmt::format("{}: {}", key, what));
     }
   };
   check_exists(doc.info.gyro_file, "/gyro/file", "gyro.file");
@@ -349,8 +355,9 @@ Dataset load_dataset(const std::filesystem::path& dir, TruthLoading truth) {
   return d;
 }
 
-void write_dataset(const std::filesystem::path& dir, const DatasetInfo& info, std::span<const GyroSample> gyro,
-                   std::span<const StarExposure> exposures, std::optional<std::span<const AttitudeSample>> truth) {
+void stage_dataset(OutputSet& outputs, const std::filesystem::path& dir, const DatasetInfo& info,
+                   std::span<const GyroSample> gyro, std::span<const StarExposure> exposures,
+                   std::optional<std::span<const AttitudeSample>> truth) {
   if (info.truth_file.has_value() != truth.has_value()) {
     throw std::invalid_argument(info.truth_file ? "write_dataset: info names a truth file but no truth was given"
                                                 : "write_dataset: truth given but info has no truth_file");
@@ -370,24 +377,33 @@ void write_dataset(const std::filesystem::path& dir, const DatasetInfo& info, st
   }
 
   // Every file goes to its temporary first; nothing is published until all are complete.
-  GyroWriter gyro_writer(dir / info.gyro_file);
-  for (const GyroSample& s : gyro) gyro_writer.write(s);
-  StarWriter star_writer(dir / info.stars_file, info.trackers, columns);
-  for (const StarExposure& e : exposures) star_writer.write(e);
-  std::optional<TruthWriter> truth_writer;
+  {
+    GyroWriter gyro_writer(dir / info.gyro_file);
+    for (const GyroSample& s : gyro) gyro_writer.write(s);
+    gyro_writer.stage(outputs);
+  }
+  {
+    StarWriter star_writer(dir / info.stars_file, info.trackers, columns);
+    for (const StarExposure& e : exposures) star_writer.write(e);
+    star_writer.stage(outputs);
+  }
   if (truth) {
     const bool with_bias = !truth->empty() && truth->front().bias_B.has_value();
-    truth_writer.emplace(dir / *info.truth_file, with_bias);
-    for (const AttitudeSample& s : *truth) truth_writer->write(s);
+    TruthWriter truth_writer(dir / *info.truth_file, with_bias);
+    for (const AttitudeSample& s : *truth) truth_writer.write(s);
+    truth_writer.stage(outputs);
   }
-  AtomicFile json_file(dir / "dataset.json");
-  json_file.stream() << json_text;
-
-  gyro_writer.commit();
-  star_writer.commit();
-  if (truth_writer) truth_writer->commit();
-  json_file.commit();
+  // dataset.json last: OutputSet publishes it after every data file.
+  outputs.stage(dir / "dataset.json").stream() << json_text;
 }
+
+void write_dataset(const std::filesystem::path& dir, const DatasetInfo& info, std::span<const GyroSample> gyro,
+                   std::span<const StarExposure> exposures, std::optional<std::span<const AttitudeSample>> truth) {
+  OutputSet outputs;
+  stage_dataset(outputs, dir, info, gyro, exposures, truth);
+  outputs.commit_all();
+}
+
 
 void write_dataset(const std::filesystem::path& dir, const Dataset& d) {
   std::optional<std::span<const AttitudeSample>> truth;

@@ -27,7 +27,9 @@ const std::vector<std::string> kAttitudeCovarianceColumns = {"cov_att_xy", "cov_
 // =============================================================================================
 
 EstimateWriter::EstimateWriter(const std::filesystem::path& file, EstimateColumns columns)
-    : file_(file), columns_(columns) {
+    : EstimateWriter(AtomicFile(file), columns) {}
+
+EstimateWriter::EstimateWriter(AtomicFile file, EstimateColumns columns) : file_(std::move(file)), columns_(columns) {
   std::vector<std::string> header = kEstimateColumns;
   if (columns_.cov_att_offdiag) {
     header.insert(header.end(), kAttitudeCovarianceColumns.begin(), kAttitudeCovarianceColumns.end());
@@ -64,6 +66,7 @@ void EstimateWriter::write(const EstimateRow& r) {
 }
 
 void EstimateWriter::commit() { file_.commit(); }
+void EstimateWriter::stage(OutputSet& outputs) { outputs.add(std::move(file_)); }
 
 EstimateReader::EstimateReader(const std::filesystem::path& file) : csv_(csv::Reader::open(file)) { init(); }
 EstimateReader::EstimateReader(std::istream& in, std::string file_name) : csv_(in, std::move(file_name)) { init(); }

@@ -98,6 +98,11 @@ void GyroWriter::commit() {
   file_.commit();
 }
 
+void GyroWriter::stage(OutputSet& outputs) {
+  if (rows_ == 0) throw std::invalid_argument("GyroWriter: no samples (a gyro file needs at least one row)");
+  outputs.add(std::move(file_));
+}
+
 // =============================================================================================
 // stars.csv
 // =============================================================================================
@@ -263,6 +268,11 @@ void StarWriter::commit() {
   file_.commit();
 }
 
+void StarWriter::stage(OutputSet& outputs) {
+  if (rows_ == 0) throw std::invalid_argument("StarWriter: no exposures (a stars file needs at least one row)");
+  outputs.add(std::move(file_));
+}
+
 // =============================================================================================
 // truth.csv
 // =============================================================================================
@@ -321,6 +331,11 @@ void TruthWriter::write(const AttitudeSample& s) {
 void TruthWriter::commit() {
   if (rows_ == 0) throw std::invalid_argument("TruthWriter: no samples (a truth file needs at least one row)");
   file_.commit();
+}
+
+void TruthWriter::stage(OutputSet& outputs) {
+  if (rows_ == 0) throw std::invalid_argument("TruthWriter: no samples (a truth file needs at least one row)");
+  outputs.add(std::move(file_));
 }
 
 }  // namespace hamilton::io

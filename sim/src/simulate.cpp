@@ -472,7 +472,10 @@ void write_simulation(const std::filesystem::path& dir, const Scenario& scenario
   std::filesystem::create_directories(dir);
   const std::vector<StarTracker>& trackers = data.info.trackers;
 
-  io::AtomicFile false_file(dir / "false_stars.csv");
+  // One set for all seven files: nothing is published until every one is complete, and
+  // dataset.json, staged last by stage_dataset, is published last.
+  io::OutputSet outputs;
+  io::AtomicFile& false_file = outputs.stage(dir / "false_stars.csv");
   {
     std::string buf = "t,tracker,index,star_id\n";
     for (const FalseStar& f : data.false_stars) {
@@ -483,7 +486,7 @@ void write_simulation(const std::filesystem::path& dir, const Scenario& scenario
     false_file.stream() << buf;
   }
 
-  io::AtomicFile outage_file(dir / "outages.csv");
+  io::AtomicFile& outage_file = outputs.stage(dir / "outages.csv");
   {
     std::string buf = "t,tracker,reason,sun_angle,earth_limb_angle\n";
     for (const ExposureRecord& r : data.schedule) {
@@ -498,7 +501,7 @@ void write_simulation(const std::filesystem::path& dir, const Scenario& scenario
     outage_file.stream() << buf;
   }
 
-  io::AtomicFile summary_file(dir / "simulation.json");
+  io::AtomicFile& summary_file = outputs.stage(dir / "simulation.json");
   {
     nlohmann::ordered_json j;
     j["generator"] = "hamilton simulate";
@@ -533,10 +536,8 @@ void write_simulation(const std::filesystem::path& dir, const Scenario& scenario
     summary_file.stream() << j.dump(2) << '\n';
   }
 
-  false_file.commit();
-  outage_file.commit();
-  summary_file.commit();
-  io::write_dataset(dir, data.info, data.gyro, data.exposures, std::span<const AttitudeSample>(data.truth));
+  io::stage_dataset(outputs, dir, data.info, data.gyro, data.exposures, std::span<const AttitudeSample>(data.truth));
+  outputs.commit_all();
 }
 
 }  // namespace hamilton::sim

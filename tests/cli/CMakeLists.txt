@@ -140,3 +140,10 @@ set +e
 \"$h\" evaluate \"$d/ds\" \"$d/run.csv\" --residuals \"$d/res.csv\" >/dev/null 2>&1
 test $? -eq 2"
                  sh $<TARGET_FILE:hamilton_cli> ${CMAKE_CURRENT_BINARY_DIR}/evaluate_plots)
+
+# Hostile paths (FIFOs, a private character device when root, symbolic links, outputs that are
+# inputs, --out -, a missing --residuals directory, stale temporaries): tests/cli/file_abuse.sh.
+add_test(NAME cli.file_abuse
+         COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/file_abuse.sh $<TARGET_FILE:hamilton_cli>
+                 ${CMAKE_CURRENT_BINARY_DIR}/file_abuse)
+set_tests_properties(cli.file_abuse PROPERTIES TIMEOUT 600)

@@ -1,1 +1,2 @@
 hamilton_add_test(test_sim_simulate test_simulate.cpp LIBS hamilton::sim)
+hamilton_add_test(test_sim_write_simulation test_write_simulation.cpp LIBS hamilton::sim)

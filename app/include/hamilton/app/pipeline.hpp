@@ -109,13 +109,28 @@ enum class OutputFormat { csv, aem };
 /// Writes the rows atomically: CSV in the estimate format of docs/dataset-format.md (with the
 /// attitude covariance columns), or a CCSDS AEM 2.0 of q_I_B (REF_FRAME_A = the dataset's
 /// reference frame, epochs from its UTC epoch). Throws InputError(path, 0, …) on failure, leaving
-/// any previous file intact.
+/// any previous file intact. The path "-" writes to standard output. Symbolic links, devices and
+/// FIFOs are handled as io::AtomicFile handles them.
 void write_estimate(const std::filesystem::path& path, const io::DatasetInfo& info, const EstimateResult& result,
                     OutputFormat format);
 
 /// Writes the residual log atomically as CSV:
 /// `t,tracker,index,star_id,res_x,res_y,sigma,nis,rejected,verdict` (tracker as its id; radians).
+/// "-" as for write_estimate.
 void write_residuals(const std::filesystem::path& path, const io::DatasetInfo& info,
                      const std::vector<StarVerdict>& residuals);
+
+/// write_estimate and write_residuals without the commit: each formats its file completely and
+/// stages it at the end of `outputs`, to be published with the other outputs of the run by
+/// commit_outputs (stage the residuals first and the estimate last: the estimate is the run's
+/// index file, io::OutputSet). Same errors as the write_ functions; on an error nothing of this
+/// file is staged.
+void stage_estimate(io::OutputSet& outputs, const std::filesystem::path& path, const io::DatasetInfo& info,
+                    const EstimateResult& result, OutputFormat format);
+void stage_residuals(io::OutputSet& outputs, const std::filesystem::path& path, const io::DatasetInfo& info,
+                     const std::vector<StarVerdict>& residuals);
+/// outputs.commit_all(), with a file-system error thrown as InputError(name, 0, …) (`name`: the
+/// output to name in the message, normally the index file).
+void commit_outputs(io::OutputSet& outputs, const std::filesystem::path& name);
 
 }  // namespace hamilton::app

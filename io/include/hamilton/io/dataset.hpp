@@ -174,6 +174,8 @@ class TruthReader {
 
 // ---------------------------------------------------------------------------------------------
 // Streaming writers. write() appends one record; commit() publishes the file (see AtomicFile).
+// stage(set) instead makes the same checks as commit() and hands the unpublished file to an
+// OutputSet, which publishes it together with other files (the writer is then done).
 // A writer destroyed without commit() leaves nothing behind. Invalid data → std::invalid_argument.
 // ---------------------------------------------------------------------------------------------
 
@@ -184,6 +186,7 @@ class GyroWriter {
   explicit GyroWriter(const std::filesystem::path& file);
   void write(const GyroSample& sample);
   void commit();
+  void stage(OutputSet& outputs);
 
  private:
   AtomicFile file_;
@@ -207,6 +210,7 @@ class StarWriter {
   StarWriter(const std::filesystem::path& file, std::span<const StarTracker> trackers, StarColumns columns);
   void write(const StarExposure& exposure);
   void commit();
+  void stage(OutputSet& outputs);
 
  private:
   AtomicFile file_;
@@ -226,6 +230,7 @@ class TruthWriter {
   TruthWriter(const std::filesystem::path& file, bool with_bias);
   void write(const AttitudeSample& sample);
   void commit();
+  void stage(OutputSet& outputs);
 
  private:
   AtomicFile file_;
@@ -254,15 +259,24 @@ enum class TruthLoading { load, skip };
 /// empty.
 Dataset load_dataset(const std::filesystem::path& dir, TruthLoading truth = TruthLoading::load);
 
-/// Writes a complete dataset into `dir` (created if missing): every data file and dataset.json.
-/// All files are written to temporaries first and published only when all of them are complete,
-/// dataset.json last; invalid data leaves the directory as it was. `truth` must be given exactly
+/// Writes a complete dataset into `dir` (created if missing): every data file and dataset.json,
+/// published together through an OutputSet (stage_dataset, then commit_all): all files are written
+/// to temporaries first and published only when all of them are complete, dataset.json last (the
+/// old dataset.json is removed before the first rename, so a crash midway leaves a dataset that is
+/// visibly incomplete, never one that mixes two runs); invalid data leaves the directory as it was. `truth` must be given exactly
 /// when info.truth_file is set. The stars file gets a sigma column when some star's sigma differs
 /// from its tracker's default, and a star_id column when some star has an id.
 void write_dataset(const std::filesystem::path& dir, const DatasetInfo& info, std::span<const GyroSample> gyro,
                    std::span<const StarExposure> exposures,
                    std::optional<std::span<const AttitudeSample>> truth = std::nullopt);
 void write_dataset(const std::filesystem::path& dir, const Dataset& dataset);
+
+/// write_dataset without the commit: checks the data and stages the data files, then dataset.json,
+/// at the end of `outputs` (the caller may stage files of its own before, and must publish with
+/// outputs.commit_all(), which renames dataset.json last). Creates `dir` if missing.
+void stage_dataset(OutputSet& outputs, const std::filesystem::path& dir, const DatasetInfo& info,
+                   std::span<const GyroSample> gyro, std::span<const StarExposure> exposures,
+                   std::optional<std::span<const AttitudeSample>> truth = std::nullopt);
 
 // ---------------------------------------------------------------------------------------------
 // Estimate output: one row per estimated epoch.
@@ -305,8 +319,11 @@ struct EstimateColumns {
 class EstimateWriter {
  public:
   explicit EstimateWriter(const std::filesystem::path& file, EstimateColumns columns = {});
+  /// Writes into a file the caller opened (e.g. AtomicFile::standard_output()).
+  explicit EstimateWriter(AtomicFile file, EstimateColumns columns = {});
   void write(const EstimateRow& row);
   void commit();
+  void stage(OutputSet& outputs);
 
  private:
   AtomicFile file_;

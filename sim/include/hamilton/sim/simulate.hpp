@@ -324,8 +324,11 @@ SimulatedDataset simulate(const Scenario& scenario, const sky::Catalog& catalog,
 /// Writes `data` into `dir` through write_dataset (dataset.json, gyro.csv, stars.csv, truth.csv),
 /// plus `false_stars.csv` (`t,tracker,index,star_id`: index 0-based within the exposure),
 /// `outages.csv` (`t,tracker,reason,sun_angle,earth_limb_angle`, reason ∈ sun|earth|no_stars)
-/// and `simulation.json` (scenario, seed, counts). Every file is written atomically; the extra
-/// files are committed before the dataset, dataset.json last. Throws std::invalid_argument when
+/// and `simulation.json` (scenario, seed, counts). All seven files are published together as one
+/// io::OutputSet: each is written to a temporary, and only when all are complete are they renamed,
+/// the extra files first and dataset.json last (an old dataset.json is removed before the first
+/// rename, so a crash midway leaves a directory without dataset.json, visibly incomplete; a
+/// failure before the renames leaves the directory as it was). Throws std::invalid_argument when
 /// the dataset cannot be written (e.g. no exposure had a star) and std::system_error on I/O errors.
 void write_simulation(const std::filesystem::path& dir, const Scenario& scenario, const SimulatedDataset& data);
 
