@@ -44,7 +44,6 @@ std::optional<sim::Scenario> resolve(const std::string& arg, int& exit_code) {
     exit_code = 2;
     return std::nullopt;
   }
-  io::check_regular_input(arg);  // a FIFO would block the reader's open
   return sim::read_scenario(arg);
 }
 

@@ -1,6 +1,7 @@
 // The CCSDS AEM (KVN) reader: parse_aem, parse_aem_string, read_aem and to_q_inertial_body. See
 // aem.hpp and docs/aem.md for the conventions.
 #include <hamilton/io/aem.hpp>
+#include <hamilton/io/file_checks.hpp>
 
 #include "aem_internal.hpp"
 
@@ -506,6 +507,7 @@ AemMessage parse_aem_string(std::string_view text, const std::string& source_nam
 
 AemMessage read_aem(const std::filesystem::path& path, std::string_view reference_epoch_utc,
                     const AemReadOptions& options) {
+  check_regular_input(path);  // stat first: a FIFO would block the open
   std::ifstream in(path, std::ios::binary);
   if (!in) throw InputError(path.string(), 0, "cannot open the file");
   return parse_aem(in, path.string(), reference_epoch_utc, options);

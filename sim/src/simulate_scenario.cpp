@@ -2,6 +2,7 @@
 #include <hamilton/core/rotation.hpp>
 #include <hamilton/internal/text.hpp>
 #include <hamilton/io/csv.hpp>
+#include <hamilton/io/file_checks.hpp>
 #include <hamilton/core/input_error.hpp>
 #include <hamilton/sim/simulate.hpp>
 
@@ -595,12 +596,9 @@ Scenario parse_scenario(std::string_view text, const std::string& file_name) {
 }
 
 Scenario read_scenario(const std::filesystem::path& file) {
-  std::error_code ec;
-  if (std::filesystem::is_directory(file, ec)) throw InputError(file.string(), 0, "is a directory, not a scenario file");
+  io::check_regular_input(file);  // stat first: a FIFO would block the open, a directory reads as empty
   std::ifstream in(file, std::ios::binary);
-  if (!in.is_open()) {
-    throw InputError(file.string(), 0, std::filesystem::exists(file, ec) ? "cannot open file" : "file not found");
-  }
+  if (!in.is_open()) throw InputError(file.string(), 0, "cannot open file");
   std::string text;
   char chunk[65536];
   while (in.read(chunk, sizeof chunk) || in.gcount() > 0) {

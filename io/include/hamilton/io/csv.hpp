@@ -9,7 +9,8 @@
 //     lines; a blank line is an error, not a separator.
 //   * Every line, the last one included, ends with '\n'. A last line without it is reported as
 //     truncated (a writer that stopped midway). "\r\n" is tolerated (the '\r' is dropped); a '\r'
-//     anywhere else is an invalid character.
+//     anywhere else is an invalid character, and a file whose lines end with '\r' alone (old Mac
+//     line ends) is reported as such ("line ends with a bare CR ...") at its first such line.
 //   * A UTF-8 byte-order mark is rejected (it would silently corrupt the first column name).
 //   * Every record has exactly as many fields as the header. Fields are empty only in the
 //     columns a reader declares as "may be empty".
@@ -84,7 +85,8 @@ class Reader {
  public:
   /// Reads from `in`, which must outlive the reader. `file_name` is used in error messages.
   Reader(std::istream& in, std::string file_name);
-  /// Opens `file` for reading. Throws InputError(file, 0, ...) when it cannot be opened.
+  /// Opens `file` for reading. Throws InputError(file, 0, ...) when it cannot be opened or is not a
+  /// regular file (check_regular_input, before anything is opened: a FIFO never blocks).
   static Reader open(const std::filesystem::path& file);
 
   Reader(Reader&&) noexcept;

@@ -185,7 +185,8 @@ Scenario builtin_scenario(std::string_view name);
 /// used in messages: every problem is an InputError "FILE:LINE: what" with the line of the
 /// offending value. The result is validated.
 Scenario parse_scenario(std::string_view json_text, const std::string& file_name = "scenario.json");
-/// Reads and parses a scenario JSON file (InputError for a missing or unreadable file too).
+/// Reads and parses a scenario JSON file (InputError for a missing or unreadable file too, and for a
+/// path that is not a regular file: "FILE: is a FIFO, not a regular file", checked before opening).
 Scenario read_scenario(const std::filesystem::path& file);
 /// The scenario as JSON that parse_scenario reads back (angles converted to degrees/arcseconds,
 /// so values agree to rounding, not necessarily bit for bit).
