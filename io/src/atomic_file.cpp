@@ -388,11 +388,19 @@ AtomicFile& OutputSet::add(AtomicFile file) {
 
 void OutputSet::commit_all() {
   if (committed_) throw std::logic_error("OutputSet::commit_all called twice");
-  for (const auto& f : files_) f->finish();
-  if (files_.empty()) {
-    committed_ = true;
-    return;
+  try {
+    publish_in_order();
+  } catch (...) {
+    // Every temporary not yet renamed goes at once, not when the set is destroyed.
+    files_.clear();
+    throw;
   }
+  committed_ = true;
+}
+
+void OutputSet::publish_in_order() {
+  for (const auto& f : files_) f->finish();
+  if (files_.empty()) return;
   AtomicFile& index = *files_.back();
   std::vector<fs::path> dirs;
   for (const auto& f : files_) {
@@ -413,7 +421,6 @@ void OutputSet::commit_all() {
   for (const fs::path& dir : dirs) fsync_directory(dir);
   index.publish();
   if (is_staged(index.kind())) fsync_directory(index.resolved_target().parent_path());
-  committed_ = true;
 }
 
 }  // namespace hamilton::io

@@ -396,6 +396,23 @@ TEST(OutputSetTest, WriteErrorInAnyFilePublishesNothing) {
   EXPECT_EQ(list_dir(dir.path), (std::vector<std::string>{"a", "full", "index"}));
 }
 
+TEST(OutputSetTest, FailedRenameLeavesTheSetVisiblyIncomplete) {
+  // The documented worst case: a rename fails midway (here: the first target became a directory
+  // after it was staged). The old index is gone, so the set is never an old index over new data.
+  TempDir dir("atomic");
+  write_text(dir.path / "a", "old a\n");
+  write_text(dir.path / "index", "old index\n");
+  OutputSet set;
+  set.stage(dir.path / "a").stream() << "new a\n";
+  set.stage(dir.path / "index").stream() << "new index\n";
+  fs::remove(dir.path / "a");
+  fs::create_directories(dir.path / "a" / "x");
+  EXPECT_THROW(set.commit_all(), std::system_error);
+  EXPECT_FALSE(fs::exists(dir.path / "index"));
+  EXPECT_TRUE(fs::is_directory(dir.path / "a" / "x"));
+  EXPECT_EQ(list_dir(dir.path), std::vector<std::string>{"a"});  // no temporaries
+}
+
 TEST(OutputSetTest, OneTargetTwiceIsRefused) {
   TempDir dir("atomic");
   fs::create_symlink("x", dir.path / "link");

@@ -123,13 +123,15 @@ class OutputSet {
   AtomicFile& stage(const std::filesystem::path& target);
   /// Adds an already staged, unfinished file (e.g. from a dataset writer's stage()), last.
   AtomicFile& add(AtomicFile file);
-  /// Publishes the set as described above. Throws std::system_error. Precondition: not yet called.
+  /// Publishes the set as described above. Throws std::system_error, after removing every temporary
+  /// not yet renamed (the set is then empty). Precondition: not yet called.
   void commit_all();
 
   std::size_t size() const noexcept { return files_.size(); }
   bool committed() const noexcept { return committed_; }
 
  private:
+  void publish_in_order();
   std::vector<std::unique_ptr<AtomicFile>> files_;
   bool committed_ = false;
 };
