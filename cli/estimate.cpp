@@ -143,8 +143,11 @@ void add_dataset_inputs(std::vector<io::RunPath>& inputs, const std::filesystem:
 // written, and none is an input of the run or another output (compared by device and inode).
 // Returns the exit code, 0 when the run may go on.
 int check_run_files(const EstimateCliOptions& c, const std::vector<Job>& jobs) {
-  if (c.out == "-" && c.json) {
-    fmt::print(stderr, "hamilton estimate: error: --out - and --json would both write to standard output\n");
+  // "-" is standard output, which only one of them can use.
+  const int to_stdout = (c.out == "-") + (c.residuals == "-") + (c.json ? 1 : 0);
+  if (to_stdout > 1) {
+    fmt::print(stderr, "hamilton estimate: error: {} would all write to standard output\n",
+               c.json ? (c.out == "-" ? "--out - and --json" : "--residuals - and --json") : "--out - and --residuals -");
     return 2;
   }
   std::vector<io::RunPath> outputs;
@@ -262,7 +265,7 @@ int run_estimate(const EstimateCliOptions& c) {
     }
     j["datasets"] = std::move(list);
     fmt::print("{}\n", j.dump(2));
-  } else if ((!c.quiet || several) && c.out != "-") {  // with --out -, stdout carries the estimate
+  } else if ((!c.quiet || several) && c.out != "-" && c.residuals != "-") {  // stdout carries a file
     for (const Outcome& o : outcomes) {
       if (o.ok) {
         fmt::print("{}: {} → {}: {} rows; {}; read {:.2f} s, {} {:.2f} s, write {:.2f} s\n", o.dataset, c.method, o.out,
@@ -296,7 +299,7 @@ void add_estimate(CLI::App& app, Registry& registry) {
   sub->add_option("--format", o->format, "csv (docs/dataset-format.md) or aem (CCSDS AEM 2.0)")
       ->check(CLI::IsMember({"csv", "aem"}))
       ->capture_default_str();
-  sub->add_option("--residuals", o->residuals, "Also write every star residual and its verdict to this CSV");
+  sub->add_option("--residuals", o->residuals, "Also write every star residual and its verdict to this CSV (- for stdout)");
   sub->add_flag("--no-gating", o->no_gating, "MEKF/smoother: use every valid star (no chi-square gating)");
   sub->add_option("--loss", o->loss, "Batch: robust loss on star residuals")
       ->check(CLI::IsMember({"huber", "cauchy", "none"}))

@@ -80,6 +80,13 @@ rc=$?
 [ "$rc" -eq 0 ] || fail "--out - exited $rc"
 same "$w/stdout.csv" "$w/mekf.csv"
 expect 2 "--out - and --json" estimate "$w/ds" --out - --json
+expect 2 "--out - and --residuals -" estimate "$w/ds" --out - --residuals -
+timeout 20 "$h" estimate "$w/ds" --out "$w/with-res.csv" --residuals - > "$w/res-stdout.csv" 2> "$w/stderr.txt"
+rc=$?
+[ "$rc" -eq 0 ] || fail "--residuals - exited $rc"
+head -1 "$w/res-stdout.csv" | grep -q '^t,tracker,index,star_id,res_x' || fail "--residuals - did not write the residual log to stdout"
+grep -q ' rows; ' "$w/res-stdout.csv" && fail "the summary went into the residual log on stdout"
+same "$w/with-res.csv" "$w/mekf.csv"
 
 # --- outputs: symbolic links and modes -----------------------------------------------------------
 cp "$w/mekf.csv" "$w/real.csv"
