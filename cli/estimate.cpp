@@ -146,8 +146,9 @@ int check_run_files(const EstimateCliOptions& c, const std::vector<Job>& jobs) {
   // "-" is standard output, which only one of them can use.
   const int to_stdout = (c.out == "-") + (c.residuals == "-") + (c.json ? 1 : 0);
   if (to_stdout > 1) {
-    fmt::print(stderr, "hamilton estimate: error: {} would all write to standard output\n",
-               c.json ? (c.out == "-" ? "--out - and --json" : "--residuals - and --json") : "--out - and --residuals -");
+    fmt::print(
+        stderr, "hamilton estimate: error: {} would all write to standard output\n",
+        c.json ? (c.out == "-" ? "--out - and --json" : "--residuals - and --json") : "--out - and --residuals -");
     return 2;
   }
   std::vector<io::RunPath> outputs;
@@ -156,7 +157,8 @@ int check_run_files(const EstimateCliOptions& c, const std::vector<Job>& jobs) {
   for (const io::RunPath& out : outputs) {
     if (out.path == "-") continue;
     if (const std::optional<std::string> problem = io::output_file_problem(out.path)) {
-      fmt::print(stderr, "hamilton estimate: error: {} '{}' {}; give a file name\n", out.role, out.path.string(), *problem);
+      fmt::print(stderr, "hamilton estimate: error: {} '{}' {}; give a file name\n", out.role, out.path.string(),
+                 *problem);
       return 2;
     }
   }
@@ -299,7 +301,8 @@ void add_estimate(CLI::App& app, Registry& registry) {
   sub->add_option("--format", o->format, "csv (docs/dataset-format.md) or aem (CCSDS AEM 2.0)")
       ->check(CLI::IsMember({"csv", "aem"}))
       ->capture_default_str();
-  sub->add_option("--residuals", o->residuals, "Also write every star residual and its verdict to this CSV (- for stdout)");
+  sub->add_option("--residuals", o->residuals,
+                  "Also write every star residual and its verdict to this CSV (- for stdout)");
   sub->add_flag("--no-gating", o->no_gating, "MEKF/smoother: use every valid star (no chi-square gating)");
   sub->add_option("--loss", o->loss, "Batch: robust loss on star residuals")
       ->check(CLI::IsMember({"huber", "cauchy", "none"}))

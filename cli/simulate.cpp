@@ -57,8 +57,8 @@ int check_output_dir(const SimulateOptions& o) {
     return 2;
   }
   std::vector<io::RunPath> outputs;
-  for (const char* name : {"false_stars.csv", "outages.csv", "simulation.json", "gyro.csv", "stars.csv", "truth.csv",
-                           "dataset.json"}) {
+  for (const char* name :
+       {"false_stars.csv", "outages.csv", "simulation.json", "gyro.csv", "stars.csv", "truth.csv", "dataset.json"}) {
     outputs.push_back({"the output", dir / name});
   }
   for (const io::RunPath& out : outputs) {

@@ -228,10 +228,13 @@ AtomicFile::AtomicFile(fs::path target) : state_(std::make_unique<State>()) {
     } else if (S_ISDIR(st.st_mode)) {
       throw file_error(EISDIR, "cannot write: is a directory:", s.target);
     } else {
-      const char* what = S_ISBLK(st.st_mode) ? "is a block device" : S_ISSOCK(st.st_mode) ? "is a socket" : "is not a regular file";
-      throw file_error(EINVAL, std::string("cannot write: ") + what +
-                                   " (only regular files, character devices and FIFOs are written):",
-                       s.target);
+      const char* what = S_ISBLK(st.st_mode)    ? "is a block device"
+                         : S_ISSOCK(st.st_mode) ? "is a socket"
+                                                : "is not a regular file";
+      throw file_error(
+          EINVAL,
+          std::string("cannot write: ") + what + " (only regular files, character devices and FIFOs are written):",
+          s.target);
     }
   } else if (errno != ENOENT) {
     throw file_error(errno, "cannot access", s.target);
@@ -344,7 +347,8 @@ void AtomicFile::finish() {
 }
 
 void AtomicFile::publish() {
-  if (!state_ || !state_->finished || state_->committed) throw std::logic_error("AtomicFile::publish before finish or twice");
+  if (!state_ || !state_->finished || state_->committed)
+    throw std::logic_error("AtomicFile::publish before finish or twice");
   State& s = *state_;
   if (is_staged(s.kind) && ::rename(s.temp.c_str(), s.resolved.c_str()) != 0) {
     const int err = errno;

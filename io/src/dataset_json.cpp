@@ -266,11 +266,11 @@ DatasetInfo read_dataset_info(const std::filesystem::path& dir) {
     if (problem) {
       const auto it = doc.lines.find(pointer);
       const std::string quoted = internal::quote(name);
-      const std::string what =
-          *problem == "file not found" ? fmt::format("file {} not found in {}", quoted, dir.string())
-          : problem->starts_with("is a ") && *problem != "is a dangling symbolic link"
-              ? fmt::format("{} in {} {}, not a regular file", quoted, dir.string(), *problem)
-              : fmt::format("{} in {} {}", quoted, dir.string(), *problem);
+      const std::string what = *problem == "file not found"
+                                   ? fmt::format("file {} not found in {}", quoted, dir.string())
+                               : problem->starts_with("is a ") && *problem != "is a dangling symbolic link"
+                                   ? fmt::format("{} in {} {}, not a regular file", quoted, dir.string(), *problem)
+                                   : fmt::format("{} in {} {}", quoted, dir.string(), *problem);
       throw InputError(file.string(), it == doc.lines.end() ? 0 : it->second, fmt::format("{}: {}", key, what));
     }
   };
@@ -403,7 +403,6 @@ void write_dataset(const std::filesystem::path& dir, const DatasetInfo& info, st
   stage_dataset(outputs, dir, info, gyro, exposures, truth);
   outputs.commit_all();
 }
-
 
 void write_dataset(const std::filesystem::path& dir, const Dataset& d) {
   std::optional<std::span<const AttitudeSample>> truth;

@@ -303,14 +303,13 @@ TEST(AtomicFileTemporaries, StaleTemporariesOfDeadProcessesAreRemovedAndNothingE
   const std::string parent = std::to_string(::getppid());  // alive: it runs this test
   const std::vector<std::string> stale = {".x.csv.hmtmp-" + dead + "-abc123", "x.csv.tmp." + dead + ".0.12345"};
   const std::vector<std::string> kept = {
-      ".x.csv.hmtmp-" + self + "-abc123",     // our own (a writer of this process)
-      ".x.csv.hmtmp-" + parent + "-abc123",   // a live process
-      ".y.csv.hmtmp-" + dead + "-abc123",     // another target
-      ".x.csv.hmtmp-" + dead + "-abc1234",    // not the exact pattern
+      ".x.csv.hmtmp-" + self + "-abc123",    // our own (a writer of this process)
+      ".x.csv.hmtmp-" + parent + "-abc123",  // a live process
+      ".y.csv.hmtmp-" + dead + "-abc123",    // another target
+      ".x.csv.hmtmp-" + dead + "-abc1234",   // not the exact pattern
       ".x.csv.hmtmp-" + dead + "-ABC123",
-      "x.csv.hmtmp-" + dead + "-abc123",      // not hidden
-      ".x.csv.hmtmp-" + dead + "-abc123~",
-      "x.csv",
+      "x.csv.hmtmp-" + dead + "-abc123",  // not hidden
+      ".x.csv.hmtmp-" + dead + "-abc123~",  "x.csv",
   };
   for (const std::string& n : stale) write_text(dir.path / n, "stale");
   for (const std::string& n : kept) write_text(dir.path / n, "keep");
@@ -447,8 +446,8 @@ TEST(OutputSetTest, WriteDatasetFailureLeavesTheOldDataset) {
   {
     OutputSet set;
     info.name = "second";
-    stage_dataset(set, dir.path, info, std::vector<GyroSample>{{0.0, Eigen::Vector3d::Ones()}, {1.0, Eigen::Vector3d::Ones()}},
-                  exposures);
+    stage_dataset(set, dir.path, info,
+                  std::vector<GyroSample>{{0.0, Eigen::Vector3d::Ones()}, {1.0, Eigen::Vector3d::Ones()}}, exposures);
     EXPECT_EQ(set.size(), std::size_t{3});
     // A later output of the same run cannot be created: the set is dropped unpublished.
     EXPECT_THROW(set.stage(dir.path / "no-such-dir" / "extra.csv"), std::system_error);
@@ -548,7 +547,8 @@ TEST(FileChecks, OutputConflictsAreFoundByIdentity) {
                             dir.path / "ds" / "sub" / ".." / "gyro.csv"}) {
     const auto c = conflict({{"--out", p}});
     ASSERT_TRUE(c.has_value()) << p;
-    EXPECT_EQ(*c, "--out '" + p.string() + "' is the same file as the gyro file '" + (dir.path / "ds" / "gyro.csv").string() + "'");
+    EXPECT_EQ(*c, "--out '" + p.string() + "' is the same file as the gyro file '" +
+                      (dir.path / "ds" / "gyro.csv").string() + "'");
   }
   // Two outputs that do not exist yet, spelled differently, or one a dangling link to the other.
   fs::create_symlink("new.csv", dir.path / "dangling");

@@ -46,7 +46,8 @@ SimulatedDataset tiny_run(std::uint64_t seed) {
   StarObservation s;
   s.sigma = 1e-5;
   d.exposures = {StarExposure{0.5, 0, {s}}};
-  d.truth = {{0.0, Quaternion::identity(), Eigen::Vector3d(0, 0, 0)}, {1.0, Quaternion::identity(), Eigen::Vector3d(0, 0, 0)}};
+  d.truth = {{0.0, Quaternion::identity(), Eigen::Vector3d(0, 0, 0)},
+             {1.0, Quaternion::identity(), Eigen::Vector3d(0, 0, 0)}};
   d.schedule = {ExposureRecord{0.5, 0, ExposureStatus::ok, 1, 1.0, 1.0}};
   return d;
 }
