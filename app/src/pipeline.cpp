@@ -374,36 +374,42 @@ auto as_input_error(const std::filesystem::path& path, F&& f) {
   }
 }
 
+// "-" is the program's name for standard output.
+io::AtomicFile open_output(const std::filesystem::path& path) {
+  return path == "-" ? io::AtomicFile::standard_output() : io::AtomicFile(path);
+}
+
 }  // namespace
+
+void stage_estimate(io::OutputSet& outputs, const std::filesystem::path& path, const io::DatasetInfo& info,
+                    const EstimateResult& result, OutputFormat format) {
+  as_input_error(path, [&] {
+    if (format == OutputFormat::aem) {
+      // Formatted before the file is staged: invalid rows leave nothing behind.
+      std::string text;
+      try {
+        text = io::format_aem(aem_samples(result.rows), info.epoch, aem_options(info));
+      } catch (const std::invalid_argument& e) {
+        throw InputError(path.string(), 0, e.what());
+      }
+      outputs.add(open_output(path)).stream().write(text.data(), static_cast<std::streamsize>(text.size()));
+      return;
+    }
+    io::EstimateWriter writer(open_output(path), {.cov_att_offdiag = true});
+    for (const io::EstimateRow& r : result.rows) writer.write(r);
+    writer.stage(outputs);
+  });
+}
 
 void write_estimate(const std::filesystem::path& path, const io::DatasetInfo& info, const EstimateResult& result,
                     OutputFormat format) {
-  if (format == OutputFormat::aem) {
-    try {
-      io::write_aem_file(path, aem_samples(result.rows), info.epoch, aem_options(info));
-    } catch (const std::invalid_argument& e) {
-      throw InputError(path.string(), 0, e.what());
-    }
-    return;
-  }
-  try {
-    io::EstimateWriter writer(path, {.cov_att_offdiag = true});
-    for (const io::EstimateRow& r : result.rows) writer.write(r);
-    writer.commit();
-  } catch (const std::system_error& e) {
-    throw InputError(path.string(), 0, e.what());
-  }
+  io::OutputSet outputs;
+  stage_estimate(outputs, path, info, result, format);
+  commit_outputs(outputs, path);
 }
 
 ResidualWriter::ResidualWriter(const std::filesystem::path& path, const io::DatasetInfo& info)
-    : path_(path),
-      file_([&] {
-        try {
-          return io::AtomicFile(path);
-        } catch (const std::system_error& e) {
-          throw InputError(path.string(), 0, e.what());
-        }
-      }()) {
+    : path_(path), file_(as_input_error(path, [&] { return open_output(path); })) {
   for (const StarTracker& t : info.trackers) tracker_ids_.push_back(t.id);
   file_.stream() << "t,tracker,index,star_id,res_x,res_y,sigma,nis,rejected,verdict\n";
 }
@@ -418,18 +424,31 @@ void ResidualWriter::write(const StarVerdict& s) {
 }
 
 void ResidualWriter::commit() {
-  try {
-    file_.commit();
-  } catch (const std::system_error& e) {
-    throw InputError(path_.string(), 0, e.what());
-  }
+  io::OutputSet outputs;
+  stage(outputs);
+  commit_outputs(outputs, path_);
+}
+
+void ResidualWriter::stage(io::OutputSet& outputs) {
+  as_input_error(path_, [&] { outputs.add(std::move(file_)); });
+}
+
+void stage_residuals(io::OutputSet& outputs, const std::filesystem::path& path, const io::DatasetInfo& info,
+                     const std::vector<StarVerdict>& residuals) {
+  ResidualWriter writer(path, info);
+  for (const StarVerdict& s : residuals) writer.write(s);
+  writer.stage(outputs);
 }
 
 void write_residuals(const std::filesystem::path& path, const io::DatasetInfo& info,
                      const std::vector<StarVerdict>& residuals) {
-  ResidualWriter writer(path, info);
-  for (const StarVerdict& s : residuals) writer.write(s);
-  writer.commit();
+  io::OutputSet outputs;
+  stage_residuals(outputs, path, info, residuals);
+  commit_outputs(outputs, path);
+}
+
+void commit_outputs(io::OutputSet& outputs, const std::filesystem::path& name) {
+  as_input_error(name, [&] { outputs.commit_all(); });
 }
 
 EstimateResult estimate_files(const std::filesystem::path& dir, const EstimateOptions& options,
@@ -438,24 +457,28 @@ EstimateResult estimate_files(const std::filesystem::path& dir, const EstimateOp
                               double* read_seconds) {
   const auto t0 = std::chrono::steady_clock::now();
   if (progress) progress("reading " + dir.string(), -1.0);
+  // All or nothing: every output is complete before any is published, the residual log first and
+  // the estimate (the run's index file) last.
+  io::OutputSet outputs;
   if (options.method == Method::batch) {
     const io::Dataset data = io::load_dataset(dir, io::TruthLoading::skip);
     if (read_seconds) *read_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     EstimateResult result = run_estimator(data, options, progress);
     if (progress) progress("writing " + out.string(), -1.0);
-    write_estimate(out, data.info, result, format);
-    if (!residuals.empty()) write_residuals(residuals, data.info, result.residuals);
+    if (!residuals.empty()) stage_residuals(outputs, residuals, data.info, result.residuals);
+    stage_estimate(outputs, out, data.info, result, format);
+    commit_outputs(outputs, out);
     result.rows.clear();
     result.residuals.clear();
     return result;
   }
   const io::DatasetInfo info = io::read_dataset_info(dir);
   if (read_seconds) *read_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  // Every output goes to its temporary as the rows come; none is published before all are complete.
+  // Every output goes to its temporary as the rows come.
   std::optional<io::EstimateWriter> csv;
   std::vector<AttitudeSample> aem;
   if (format == OutputFormat::csv) {
-    as_input_error(out, [&] { csv.emplace(out, io::EstimateColumns{.cov_att_offdiag = true}); });
+    as_input_error(out, [&] { csv.emplace(open_output(out), io::EstimateColumns{.cov_att_offdiag = true}); });
   }
   std::optional<ResidualWriter> log;
   if (!residuals.empty()) log.emplace(residuals, info);
@@ -470,16 +493,21 @@ EstimateResult estimate_files(const std::filesystem::path& dir, const EstimateOp
   if (log) sink.residual = [&](const StarVerdict& s) { log->write(s); };
   EstimateResult result = run_estimator_streaming(dir, info, options, sink, progress);
   if (progress) progress("writing " + out.string(), -1.0);
+  if (log) log->stage(outputs);
   if (csv) {
-    as_input_error(out, [&] { csv->commit(); });
+    as_input_error(out, [&] { csv->stage(outputs); });
   } else {
+    std::string text;
     try {
-      io::write_aem_file(out, aem, info.epoch, aem_options(info));
+      text = io::format_aem(aem, info.epoch, aem_options(info));
     } catch (const std::invalid_argument& e) {
       throw InputError(out.string(), 0, e.what());
     }
+    as_input_error(out, [&] {
+      outputs.add(open_output(out)).stream().write(text.data(), static_cast<std::streamsize>(text.size()));
+    });
   }
-  if (log) log->commit();
+  commit_outputs(outputs, out);
   return result;
 }
 

@@ -175,14 +175,29 @@ enum class OutputFormat { csv, aem };
 /// Writes the rows atomically: CSV in the estimate format of docs/dataset-format.md (with the
 /// attitude covariance columns), or a CCSDS AEM 2.0 of q_I_B (REF_FRAME_A = the dataset's
 /// reference frame, epochs from its UTC epoch). Throws InputError(path, 0, …) on failure, leaving
-/// any previous file intact.
+/// any previous file intact. The path "-" writes to standard output. Symbolic links, devices and
+/// FIFOs are handled as io::AtomicFile handles them.
 void write_estimate(const std::filesystem::path& path, const io::DatasetInfo& info, const EstimateResult& result,
                     OutputFormat format);
 
 /// Writes the residual log atomically as CSV:
 /// `t,tracker,index,star_id,res_x,res_y,sigma,nis,rejected,verdict` (tracker as its id; radians).
+/// "-" as for write_estimate.
 void write_residuals(const std::filesystem::path& path, const io::DatasetInfo& info,
                      const std::vector<StarVerdict>& residuals);
+
+/// write_estimate and write_residuals without the commit: each formats its file completely and
+/// stages it at the end of `outputs`, to be published with the other outputs of the run by
+/// commit_outputs (stage the residuals first and the estimate last: the estimate is the run's
+/// index file, io::OutputSet). Same errors as the write_ functions; on an error nothing of this
+/// file is staged.
+void stage_estimate(io::OutputSet& outputs, const std::filesystem::path& path, const io::DatasetInfo& info,
+                    const EstimateResult& result, OutputFormat format);
+void stage_residuals(io::OutputSet& outputs, const std::filesystem::path& path, const io::DatasetInfo& info,
+                     const std::vector<StarVerdict>& residuals);
+/// outputs.commit_all(), with a file-system error thrown as InputError(name, 0, …) (`name`: the
+/// output to name in the message, normally the index file).
+void commit_outputs(io::OutputSet& outputs, const std::filesystem::path& name);
 
 /// The residual log of write_residuals, one row at a time: the rows go to the AtomicFile's
 /// temporary as they come and appear under `path` at commit(). Destroyed without commit(), it
@@ -192,6 +207,9 @@ class ResidualWriter {
   ResidualWriter(const std::filesystem::path& path, const io::DatasetInfo& info);
   void write(const StarVerdict& s);
   void commit();
+  /// Adds the log, complete, to `outputs` (to be published with the run's other outputs) instead
+  /// of commit().
+  void stage(io::OutputSet& outputs);
 
  private:
   std::filesystem::path path_;
@@ -202,7 +220,8 @@ class ResidualWriter {
 
 /// `hamilton estimate` for one dataset directory: reads dataset.json, runs the estimator and
 /// writes `out` (and the residual log to `residuals` unless it is empty), every output staged in
-/// its temporary and published only when all are complete (estimate first). The MEKF and the
+/// its temporary and published only when all are complete (one io::OutputSet: the residual log
+/// first, the estimate, the run's index file, last). "-" names standard output. The MEKF and the
 /// smoother stream from the input files to the outputs (run_estimator_streaming): the CSV
 /// estimate and the residual log are written row by row, so the MEKF's memory does not grow with
 /// the record. The AEM's header states START_TIME and STOP_TIME (the first and last epoch)

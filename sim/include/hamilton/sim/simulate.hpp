@@ -185,7 +185,8 @@ Scenario builtin_scenario(std::string_view name);
 /// used in messages: every problem is an InputError "FILE:LINE: what" with the line of the
 /// offending value. The result is validated.
 Scenario parse_scenario(std::string_view json_text, const std::string& file_name = "scenario.json");
-/// Reads and parses a scenario JSON file (InputError for a missing or unreadable file too).
+/// Reads and parses a scenario JSON file (InputError for a missing or unreadable file too, and for a
+/// path that is not a regular file: "FILE: is a FIFO, not a regular file", checked before opening).
 Scenario read_scenario(const std::filesystem::path& file);
 /// The scenario as JSON that parse_scenario reads back (angles converted to degrees/arcseconds,
 /// so values agree to rounding, not necessarily bit for bit).
@@ -324,8 +325,11 @@ SimulatedDataset simulate(const Scenario& scenario, const sky::Catalog& catalog,
 /// Writes `data` into `dir` through write_dataset (dataset.json, gyro.csv, stars.csv, truth.csv),
 /// plus `false_stars.csv` (`t,tracker,index,star_id`: index 0-based within the exposure),
 /// `outages.csv` (`t,tracker,reason,sun_angle,earth_limb_angle`, reason ∈ sun|earth|no_stars)
-/// and `simulation.json` (scenario, seed, counts). Every file is written atomically; the extra
-/// files are committed before the dataset, dataset.json last. Throws std::invalid_argument when
+/// and `simulation.json` (scenario, seed, counts). All seven files are published together as one
+/// io::OutputSet: each is written to a temporary, and only when all are complete are they renamed,
+/// the extra files first and dataset.json last (an old dataset.json is removed before the first
+/// rename, so a crash midway leaves a directory without dataset.json, visibly incomplete; a
+/// failure before the renames leaves the directory as it was). Throws std::invalid_argument when
 /// the dataset cannot be written (e.g. no exposure had a star) and std::system_error on I/O errors.
 void write_simulation(const std::filesystem::path& dir, const Scenario& scenario, const SimulatedDataset& data);
 
