@@ -10,10 +10,13 @@
 
 #include <chrono>
 #include <cmath>
+#include <cstdint>
 #include <exception>
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <optional>
+#include <utility>
 #include <string>
 #include <vector>
 
@@ -54,6 +57,7 @@ struct EstimateCliOptions {
   bool no_gating = !estimate.mekf.gating;
   bool quiet = false;
   bool json = false;
+  std::optional<double> gyro_range_rad_s;
 };
 
 struct Job {
@@ -86,6 +90,7 @@ struct Outcome {
   bool ok = false;
   std::string error;
   app::EstimateResult result;
+  std::vector<StarTracker> trackers;  // of the dataset, to name the sensors of faults
   double read_seconds = 0.0;
   double write_seconds = 0.0;
 };
@@ -104,6 +109,7 @@ Outcome run_one(const Job& job, const app::EstimateOptions& options, app::Output
     progress.update("reading " + o.dataset, -1.0);
     const io::Dataset data = io::load_dataset(job.dataset, io::TruthLoading::skip);
     o.read_seconds = seconds_since(t0);
+    o.trackers = data.info.trackers;
     o.result = app::run_estimator(data, options, [&](std::string_view stage, double f) { progress.update(stage, f); });
     t0 = std::chrono::steady_clock::now();
     progress.update("writing " + o.out, -1.0);
@@ -117,6 +123,47 @@ Outcome run_one(const Job& job, const app::EstimateOptions& options, app::Output
     o.error = e.what();
   }
   return o;
+}
+
+// The faults of one dataset as --json objects (docs/cli-json.md, docs/faults.md).
+nlohmann::json faults_json(const app::EstimateResult& r, const std::vector<StarTracker>& trackers) {
+  nlohmann::json list = nlohmann::json::array();
+  for (const FaultEvent& e : r.faults) {
+    nlohmann::json f;
+    f["kind"] = to_string(e.kind);
+    f["sensor"] = e.tracker ? (*e.tracker < trackers.size() ? trackers[*e.tracker].id : std::string("?")) : "gyro";
+    f["t_first"] = e.t_first;
+    f["t_last"] = e.t_last;
+    f["count"] = e.count;
+    f["untrustworthy"] = e.untrustworthy;
+    f["detail"] = e.detail;
+    list.push_back(std::move(f));
+  }
+  return list;
+}
+
+// One stderr line per fault kind and sensor, whatever the output mode: a ground pipeline that
+// keeps only the exit status and stderr still sees it.
+void warn_faults(const std::string& dataset, const app::EstimateResult& r, const std::vector<StarTracker>& trackers) {
+  std::map<std::pair<std::string, std::string>, std::vector<const FaultEvent*>> by_kind;
+  for (const FaultEvent& e : r.faults) {
+    const std::string sensor =
+        e.tracker ? "tracker " + (*e.tracker < trackers.size() ? trackers[*e.tracker].id : std::string("?")) : "gyro";
+    by_kind[{to_string(e.kind), sensor}].push_back(&e);
+  }
+  for (const auto& [key, events] : by_kind) {
+    std::size_t count = 0;
+    bool untrustworthy = false;
+    for (const FaultEvent* e : events) {
+      count += e->count;
+      untrustworthy = untrustworthy || e->untrustworthy;
+    }
+    fmt::print(stderr, "hamilton estimate: warning: {}: {} on {}: {} detection{} in {} span{}, t = {:.3f} … {:.3f} s{}{}\n",
+               dataset, key.first, key.second, count, count == 1 ? "" : "s", events.size(),
+               events.size() == 1 ? "" : "s", events.front()->t_first, events.back()->t_last,
+               events.back()->detail.empty() ? "" : "; " + events.back()->detail,
+               untrustworthy ? "; the estimate there is NOT trustworthy" : "; the faulty data were not used");
+  }
 }
 
 int run_estimate(const EstimateCliOptions& c) {
@@ -168,6 +215,7 @@ int run_estimate(const EstimateCliOptions& c) {
   options.mekf.gating = !c.no_gating;
   options.batch.loss = app::parse_loss(c.loss);
   options.collect_residuals = !c.residuals.empty();
+  if (c.gyro_range_rad_s) options.faults.gyro_range = *c.gyro_range_rad_s;
 
   Progress progress(!c.quiet && !c.json);
   std::vector<Outcome> outcomes;
@@ -175,6 +223,7 @@ int run_estimate(const EstimateCliOptions& c) {
   for (const Job& job : jobs) {
     outcomes.push_back(run_one(job, options, format, c.residuals, progress));
     const Outcome& o = outcomes.back();
+    if (o.ok) warn_faults(o.dataset, o.result, o.trackers);
     if (!o.ok) {
       ++failed;
       // One line per failure on stderr, whatever the output mode, so that logs of fan-out runs show it.
@@ -204,6 +253,8 @@ int run_estimate(const EstimateCliOptions& c) {
         d["stars_rejected"] = o.result.stars_rejected;
         d["reinitializations"] = o.result.reinitializations;
         d["summary"] = o.result.solver_summary;
+        d["faults"] = faults_json(o.result, o.trackers);
+        d["untrustworthy_faults"] = o.result.untrustworthy_because_of_faults();
         d["read_seconds"] = o.read_seconds;
         d["estimate_seconds"] = o.result.estimate_seconds;
         d["write_seconds"] = o.write_seconds;
@@ -267,6 +318,11 @@ void add_estimate(CLI::App& app, Registry& registry) {
                   "Batch: one gyro-bias block per segment of this length [s] (0 = one per exposure epoch)")
       ->check(kFiniteNonNegative)
       ->capture_default_str();
+  sub->add_flag_function("--no-fault-detection", [o](std::int64_t) { o->estimate.fault_detection = false; },
+                "Do not screen the data for sensor faults (docs/faults.md) before estimating");
+  sub->add_option("--gyro-range", o->gyro_range_rad_s,
+                  "Fault detection: the gyro's measurement range per axis [rad/s] (default: inferred from the data)")
+      ->check(kFinitePositive);
   sub->add_flag("--quiet", o->quiet, "No progress and no summary (errors are still printed)");
   sub->add_flag("--json", o->json, "Print the summary as JSON (docs/cli-json.md)");
   sub->footer(

@@ -9,7 +9,9 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <chrono>
+#include <iterator>
 #include <initializer_list>
 #include <string>
 #include <utility>
@@ -205,12 +207,90 @@ EstimateResult run_filter_or_smoother(const io::Dataset& data, const EstimateOpt
 
 }  // namespace
 
+ScreenedDataset screen_dataset(const io::Dataset& data, const EstimateOptions& options, const ProgressFn& progress) {
+  FaultMonitorParameters p = options.faults;
+  p.gyro = data.info.gyro;
+  p.trackers = data.info.trackers;
+  p.default_bias_sigma = options.mekf.default_bias_sigma;
+  FaultMonitor monitor(p);
+  ScreenedDataset s;
+  s.data.info = data.info;
+  s.data.gyro.reserve(data.gyro.size());
+  s.data.exposures.reserve(data.exposures.size());
+  const auto drain = [&] {
+    for (ScreenedItem& item : monitor.take_output()) {
+      if (item.kind == ScreenedItem::Kind::gyro) {
+        s.data.gyro.push_back(item.gyro);
+        continue;
+      }
+      if (!item.excluded) {
+        s.data.exposures.push_back(std::move(item.exposure));
+        continue;
+      }
+      const StarExposure& e = item.exposure;
+      const double default_sigma = e.tracker < data.info.trackers.size() ? data.info.trackers[e.tracker].sigma : 0.0;
+      for (std::size_t i = 0; i < e.stars.size(); ++i) {
+        ++s.stars_excluded;
+        if (!options.collect_residuals) continue;
+        StarVerdict v;
+        v.t = e.t;
+        v.tracker = e.tracker;
+        v.index = i;
+        v.star_id = e.stars[i].star_id;
+        v.sigma = e.stars[i].sigma > 0.0 ? e.stars[i].sigma : default_sigma;
+        v.rejected = true;
+        v.verdict = fmt::format("fault: {}", to_string(item.reason));
+        s.excluded.push_back(std::move(v));
+      }
+    }
+  };
+  // The order the MEKF needs (and run_mekf uses): each exposure before the gyro sample covering it.
+  std::size_t next = 0;
+  for (std::size_t k = 0; k < data.gyro.size(); ++k) {
+    while (next < data.exposures.size() && data.exposures[next].t <= data.gyro[k].t) monitor.add_exposure(data.exposures[next++]);
+    monitor.add_gyro(data.gyro[k]);
+    if (k % 4096 == 0) {
+      drain();
+      if (progress) progress("screening for sensor faults", static_cast<double>(k) / static_cast<double>(data.gyro.size()));
+    }
+  }
+  while (next < data.exposures.size()) monitor.add_exposure(data.exposures[next++]);
+  monitor.finish();
+  drain();
+  s.faults = monitor.events();
+  return s;
+}
+
 EstimateResult run_estimator(const io::Dataset& data, const EstimateOptions& options, const ProgressFn& progress) {
   if (data.gyro.size() < 2) throw std::invalid_argument("the gyro record has fewer than two samples");
   if (data.exposures.empty()) throw std::invalid_argument("the dataset has no star exposures");
   const auto start = std::chrono::steady_clock::now();
-  EstimateResult result = options.method == Method::batch ? run_batch(data, options, progress)
-                                                          : run_filter_or_smoother(data, options, progress);
+  if (!options.fault_detection) {
+    EstimateResult result = options.method == Method::batch ? run_batch(data, options, progress)
+                                                            : run_filter_or_smoother(data, options, progress);
+    result.estimate_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    return result;
+  }
+  ScreenedDataset screened = screen_dataset(data, options, progress);
+  if (screened.data.exposures.empty()) {
+    throw std::invalid_argument(fmt::format("every star exposure was excluded as faulty ({} fault events)",
+                                            screened.faults.size()));
+  }
+  EstimateResult result = options.method == Method::batch ? run_batch(screened.data, options, progress)
+                                                          : run_filter_or_smoother(screened.data, options, progress);
+  result.faults = std::move(screened.faults);
+  result.stars_rejected += screened.stars_excluded;
+  if (options.collect_residuals && !screened.excluded.empty()) {
+    result.residuals.insert(result.residuals.end(), std::make_move_iterator(screened.excluded.begin()),
+                            std::make_move_iterator(screened.excluded.end()));
+    std::stable_sort(result.residuals.begin(), result.residuals.end(),
+                     [](const StarVerdict& a, const StarVerdict& b) { return a.t < b.t; });
+  }
+  if (!result.faults.empty()) {
+    result.solver_summary += fmt::format("; {} sensor fault event{}{}", result.faults.size(),
+                                         result.faults.size() == 1 ? "" : "s",
+                                         result.untrustworthy_because_of_faults() ? " (estimate NOT trustworthy)" : "");
+  }
   result.estimate_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return result;
 }

@@ -9,6 +9,17 @@ namespace hamilton::app {
 /// 1σ of each and the attitude off-diagonal covariances. The same for every method.
 io::EstimateRow make_row(double t, const Quaternion& q_I_B, const Eigen::Vector3d& bias_B, const Matrix6d& P);
 
+/// A dataset after the fault monitor (docs/faults.md): the gyro samples (spikes repaired) and the
+/// exposures it let through, the faults, and the stars of the excluded exposures (as residual-log
+/// verdicts "fault: KIND", when options.collect_residuals).
+struct ScreenedDataset {
+  io::Dataset data;
+  std::vector<FaultEvent> faults;
+  std::vector<StarVerdict> excluded;
+  std::size_t stars_excluded = 0;
+};
+ScreenedDataset screen_dataset(const io::Dataset& data, const EstimateOptions& options, const ProgressFn& progress);
+
 /// The batch method (pipeline_batch.cpp, the only unit of the program that uses the batch solver).
 EstimateResult run_batch(const io::Dataset& data, const EstimateOptions& options, const ProgressFn& progress);
 

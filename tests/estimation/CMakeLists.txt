@@ -9,3 +9,4 @@ hamilton_add_test(test_batch_residuals test_batch_residuals.cpp LIBS hamilton_ba
 hamilton_add_test(test_mekf test_mekf.cpp LIBS hamilton::estimation)
 hamilton_add_test(test_smoother test_smoother.cpp LIBS hamilton::estimation)
 hamilton_add_test(test_batch_solver test_batch_solver.cpp LIBS hamilton_batch_internal)
+hamilton_add_test(test_fault_monitor test_fault_monitor.cpp LIBS hamilton::estimation)

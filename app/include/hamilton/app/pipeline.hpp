@@ -13,6 +13,7 @@
 
 #include <hamilton/io/dataset.hpp>
 #include <hamilton/estimation/batch/solver.hpp>
+#include <hamilton/estimation/fault_monitor.hpp>
 #include <hamilton/estimation/mekf.hpp>
 
 #include <cstddef>
@@ -58,6 +59,12 @@ struct EstimateOptions {
   batch::BatchOptions batch = program_batch_options();
   /// Collect every star measurement's residual and verdict (for --residuals and the plots).
   bool collect_residuals = false;
+  /// Sensor-fault screening (docs/faults.md) before every method: a FaultMonitor built from the
+  /// dataset's gyro model and trackers (and mekf.default_bias_sigma) with these settings; the
+  /// estimator sees only what it lets through. Off: the data go to the estimator unscreened.
+  bool fault_detection = true;
+  /// The monitor's settings other than the sensors (which run_estimator takes from the dataset).
+  FaultMonitorParameters faults;
 };
 
 /// "none" | "huber" | "cauchy" and back; parse_loss throws std::invalid_argument otherwise.
@@ -89,6 +96,12 @@ struct EstimateResult {
   std::size_t stars_rejected = 0;        ///< rejected by gating, editing, or as unusable
   std::size_t reinitializations = 0;     ///< MEKF/smoother: attitude re-initializations
   std::string solver_summary;            ///< one line about the solve (iterations, cost, …)
+  /// Sensor faults the monitor found (time order of first detection). The stars of excluded
+  /// exposures are counted in stars_rejected and logged in `residuals` with verdict "fault: KIND".
+  std::vector<FaultEvent> faults;
+  /// True when a fault made part of the record untrustworthy (any FaultEvent::untrustworthy):
+  /// the estimate was written but must not be relied on (exit status 3 of `hamilton estimate`).
+  bool untrustworthy_because_of_faults() const { return any_untrustworthy(faults); }
   double estimate_seconds = 0.0;         ///< wall time of the estimator alone
 };
 
