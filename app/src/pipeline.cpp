@@ -287,8 +287,8 @@ EstimateResult run_estimator(const io::Dataset& data, const EstimateOptions& opt
                      [](const StarVerdict& a, const StarVerdict& b) { return a.t < b.t; });
   }
   if (!result.faults.empty()) {
-    result.solver_summary += fmt::format("; {} sensor fault event{}{}", result.faults.size(),
-                                         result.faults.size() == 1 ? "" : "s",
+    result.solver_summary += fmt::format("; {} sensor fault event{}, {} stars excluded as faulty{}", result.faults.size(),
+                                         result.faults.size() == 1 ? "" : "s", screened.stars_excluded,
                                          result.untrustworthy_because_of_faults() ? " (estimate NOT trustworthy)" : "");
   }
   result.estimate_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();

@@ -14,22 +14,24 @@
 //
 // Detectors (derivations, thresholds and the measured false-alarm rates: docs/faults.md):
 //   * initialization confirmation: no exposure is released before a second, independent exposure
-//     (another tracker at the same time, or a later exposure after gyro propagation) agrees with
-//     it; the exposures that no other confirms are excluded (initialization_unconfirmed);
+//     (another tracker at the same time, or a later exposure after gyro propagation; or, when
+//     the gyro itself is broken, three exposures of one tracker at a constant star-derived rate)
+//     agrees with it; the exposures that no other confirms are excluded (initialization_unconfirmed);
 //   * catalog echo: every star of an exposure satisfies b_S ≈ r_I (a tracker that reports the
 //     catalog vector as its measurement). Such an exposure never (re-)initializes the reference,
 //     and it is excluded whenever it disagrees with the gyro-propagated attitude;
 //   * tracker cross-checks: each exposure's QUEST attitude is tested against the reference (an
 //     internal MEKF fed only the screened data, propagated by the gyro) with a χ²(3) gate on
-//     Sᵀ = P_ref + P_QUEST; exposures of several trackers at one time are tested pairwise. A
+//     S = P_ref + P_QUEST; exposures of several trackers at one time are tested pairwise. A
 //     tracker that fails `isolate_after` tests in a row is isolated (all its exposures excluded)
 //     until it passes `isolate_after` tests in a row. A failure is classified as frozen (the
 //     attitude did not move while the gyro says it did), time shift (explained by a lag: the
 //     residual is −ω̂ δ), or inconsistent;
 //   * gyro versus stars: when the exposures of two trackers agree with each other but not with
-//     the reference, or a single tracker fails persistently while its successive attitudes agree
-//     with the gyro's relative motion, the reference (the gyro integration) is blamed: the internal
-//     reference restarts from the stars and a gyro_star_disagreement event is raised;
+//     the reference, or a single tracker fails persistently while its successive attitudes move
+//     as the gyro says (or at a constant rate offset from it: a changed bias, which then replaces
+//     the reference's bias), the gyro integration is blamed: the internal reference restarts from
+//     the stars and a gyro_star_disagreement event is raised;
 //   * gyro saturation: a component at the rail (|ω_i| ≥ gyro_range, or, when the range is not
 //     given, bit-identical |ω_i| in `rail_repeats` consecutive samples at the largest value yet
 //     seen on that axis), and a star-derived rate beyond the known or inferred rail;
