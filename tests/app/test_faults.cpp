@@ -282,7 +282,7 @@ TEST(FaultsGyro, SpikeIsRepaired) {
 TEST(FaultsGyro, StepIsReportedUntrustworthy) {
   sim::SimulatedDataset d = simulate(scenario("spin", 60.0), 11);
   sim::inject_gyro_step(d, 30.0, Eigen::Vector3d(0.0, 2e-3, 0.0));
-  // 2e-3 rad/s is below the spike/step allowance at 10 Hz (0.05 rad/s² × 0.1 s): the stars
+  // 2e-3 rad/s is below the spike/step allowance at 20 Hz (0.05 rad/s² × 0.05 s): the stars
   // expose it as a constant rate offset from the gyro.
   for (app::Method m : {app::Method::mekf}) {
     const app::EstimateResult r = run(d, m);
