@@ -9,8 +9,10 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <iterator>
 #include <limits>
 #include <memory>
 #include <optional>
@@ -159,13 +161,64 @@ void take_outside(Mekf& filter, std::vector<MeasurementRecord>& outside) {
   }
 }
 
+FaultMonitorParameters monitor_parameters(const io::DatasetInfo& info, const EstimateOptions& options) {
+  FaultMonitorParameters p = options.faults;
+  p.gyro = info.gyro;
+  p.trackers = info.trackers;
+  p.default_bias_sigma = options.mekf.default_bias_sigma;
+  return p;
+}
+
+// The log entries of an exposure the fault monitor excluded: every star rejected, with the fault.
+std::vector<StarVerdict> excluded_verdicts(const ScreenedItem& item, const io::DatasetInfo& info) {
+  std::vector<StarVerdict> out;
+  const StarExposure& e = item.exposure;
+  const double default_sigma = e.tracker < info.trackers.size() ? info.trackers[e.tracker].sigma : 0.0;
+  for (std::size_t i = 0; i < e.stars.size(); ++i) {
+    StarVerdict v;
+    v.t = e.t;
+    v.tracker = e.tracker;
+    v.index = i;
+    v.star_id = e.stars[i].star_id;
+    v.sigma = e.stars[i].sigma > 0.0 ? e.stars[i].sigma : default_sigma;
+    v.rejected = true;
+    v.verdict = fmt::format("fault: {}", to_string(item.reason));
+    out.push_back(std::move(v));
+  }
+  return out;
+}
+
+// The faults into the result: the summary, and the distrust when a fault made part of the
+// record untrustworthy.
+void report_faults(EstimateResult& result, std::vector<FaultEvent> faults, std::size_t stars_excluded) {
+  result.faults = std::move(faults);
+  result.stars_rejected += stars_excluded;
+  if (result.faults.empty()) return;
+  result.solver_summary += fmt::format("; {} sensor fault event{}, {} stars excluded as faulty{}", result.faults.size(),
+                                       result.faults.size() == 1 ? "" : "s", stars_excluded,
+                                       result.untrustworthy_because_of_faults() ? " (estimate NOT trustworthy)" : "");
+  for (const FaultEvent& f : result.faults) {
+    if (!f.untrustworthy) continue;
+    result.distrust.push_back(fmt::format("sensor fault: {} of the {} from t = {:.3f} s to {:.3f} s ({} detections){}",
+                                          to_string(f.kind), f.tracker ? fmt::format("tracker {}", *f.tracker) : "gyro",
+                                          f.t_first, f.t_last, f.count, f.detail.empty() ? "" : ": " + f.detail));
+  }
+}
+
 // The one MEKF loop of the program: every gyro sample and every star exposure passes here, in
 // time order (an exposure goes in before the gyro sample whose interval contains it, where it
-// waits in the filter), and the filter's epochs are drained after every step, so nothing
-// accumulates. Checks of the whole input (enough samples, some exposure) come at the end.
-template <typename OnEpochs>
-void run_mekf(const MekfParameters& params, const FilterInputs& in, const ProgressFn& progress, OnEpochs&& on_epochs) {
+// waits in the filter), first through the fault monitor when fault detection is on (which hands
+// the same stream back, screened, with a bounded lag), and the filter's epochs are drained after
+// every step, so nothing accumulates. Exposures the monitor excluded go to `on_excluded`; the
+// monitor's events to `faults`. Checks of the whole input (enough samples, some exposure) come at
+// the end.
+template <typename OnEpochs, typename OnExcluded>
+void run_mekf(const io::DatasetInfo& info, const MekfParameters& params, const EstimateOptions& options,
+              const FilterInputs& in, const ProgressFn& progress, OnEpochs&& on_epochs, OnExcluded&& on_excluded,
+              std::vector<FaultEvent>& faults) {
   Mekf filter(params);
+  std::optional<FaultMonitor> monitor;
+  if (options.fault_detection) monitor.emplace(monitor_parameters(info, options));
   const FilterInputs::GyroSource next_gyro = in.open_gyro();
   StarExposure exposure;
   bool have_exposure = in.next_exposure(exposure);
@@ -174,17 +227,43 @@ void run_mekf(const MekfParameters& params, const FilterInputs& in, const Progre
   DrainedEpochs drained;
   std::size_t k = 0;
   const std::size_t report_every = 4096;
-  while (next_gyro(sample)) {
-    while (have_exposure && exposure.t <= sample.t) {
-      filter.add_exposure(exposure);
-      have_exposure = in.next_exposure(exposure);
-    }
-    filter.add_gyro(sample);
+  const auto use_gyro = [&](const GyroSample& g) {
+    filter.add_gyro(g);
     drained.prev_gyro_t = drained.gyro_t;
-    drained.gyro_t = sample.t;
+    drained.gyro_t = g.t;
     drained.epochs = filter.take_epochs();
     take_outside(filter, drained.outside);
     if (!drained.epochs.empty() || !drained.outside.empty()) on_epochs(drained);
+  };
+  const auto drain_monitor = [&] {
+    for (ScreenedItem& item : monitor->take_output()) {
+      if (item.kind == ScreenedItem::Kind::gyro) {
+        use_gyro(item.gyro);
+      } else if (item.excluded) {
+        on_excluded(item);
+      } else {
+        filter.add_exposure(item.exposure);
+      }
+    }
+  };
+  const auto add_exposure = [&](const StarExposure& e) {
+    if (monitor) {
+      monitor->add_exposure(e);
+    } else {
+      filter.add_exposure(e);
+    }
+  };
+  while (next_gyro(sample)) {
+    while (have_exposure && exposure.t <= sample.t) {
+      add_exposure(exposure);
+      have_exposure = in.next_exposure(exposure);
+    }
+    if (monitor) {
+      monitor->add_gyro(sample);
+      drain_monitor();
+    } else {
+      use_gyro(sample);
+    }
     if (++k % report_every == 0 && progress) {
       if (in.gyro_count > 0) {
         progress("filtering", static_cast<double>(k) / static_cast<double>(in.gyro_count));
@@ -194,8 +273,13 @@ void run_mekf(const MekfParameters& params, const FilterInputs& in, const Progre
     }
   }
   while (have_exposure) {
-    filter.add_exposure(exposure);
+    add_exposure(exposure);
     have_exposure = in.next_exposure(exposure);
+  }
+  if (monitor) {
+    monitor->finish();
+    drain_monitor();
+    faults = monitor->events();
   }
   filter.finish();
   drained.epochs = filter.take_epochs();
@@ -250,7 +334,20 @@ EstimateResult run_filter_or_smoother(const io::DatasetInfo& info, const FilterI
   RtsSmoother rts(params.gyro);
   RowQueue rows(sink, result);
   std::size_t measurement_epochs = 0;
-  run_mekf(params, in, progress, [&](const DrainedEpochs& drained) {
+  std::vector<FaultEvent> faults;
+  std::size_t stars_excluded = 0;
+  const auto on_excluded = [&](const ScreenedItem& item) {
+    stars_excluded += item.exposure.stars.size();
+    if (!options.collect_residuals) return;
+    for (StarVerdict& v : excluded_verdicts(item, info)) {
+      if (sink.residual) {
+        sink.residual(v);
+      } else {
+        result.residuals.push_back(std::move(v));
+      }
+    }
+  };
+  run_mekf(info, params, options, in, progress, [&](const DrainedEpochs& drained) {
     collect_records(drained.outside, options, sink, result);
     for (const MekfEpoch& e : drained.epochs) {
       if (e.kind == MekfEpoch::Kind::measurement) {
@@ -271,7 +368,7 @@ EstimateResult run_filter_or_smoother(const io::DatasetInfo& info, const FilterI
       if (options.at == OutputTimes::gyro && !drained.at_gyro_time(e.t)) continue;
       rows.push(make_row(e.t, e.q_I_B, e.bias_B, e.P));
     }
-  });
+  }, on_excluded, faults);
   if (measurement_epochs == 0 || (smoother ? rts.size() == 0 : rows.empty())) {
     throw std::invalid_argument(
         "no star exposure could initialize the filter (need an exposure with at least two usable, "
@@ -292,8 +389,9 @@ EstimateResult run_filter_or_smoother(const io::DatasetInfo& info, const FilterI
   result.distrust = assess_fit(result.fit);
   result.solver_summary = fmt::format(
       "{} measurement epochs, {} stars used, {} rejected, {} re-initializations, normalized NIS RMS {:.3f}",
-      measurement_epochs, result.stars_used, result.stars_rejected, result.reinitializations,
+      measurement_epochs, result.stars_used, result.stars_rejected + stars_excluded, result.reinitializations,
       result.fit.normalized_rms);
+  report_faults(result, std::move(faults), stars_excluded);
   return result;
 }
 
@@ -308,13 +406,66 @@ std::function<bool(T&)> from_vector(const std::vector<T>& items) {
 
 }  // namespace
 
+ScreenedDataset screen_dataset(const io::Dataset& data, const EstimateOptions& options, const ProgressFn& progress) {
+  FaultMonitor monitor(monitor_parameters(data.info, options));
+  ScreenedDataset s;
+  s.data.info = data.info;
+  s.data.gyro.reserve(data.gyro.size());
+  s.data.exposures.reserve(data.exposures.size());
+  const auto drain = [&] {
+    for (ScreenedItem& item : monitor.take_output()) {
+      if (item.kind == ScreenedItem::Kind::gyro) {
+        s.data.gyro.push_back(item.gyro);
+      } else if (!item.excluded) {
+        s.data.exposures.push_back(std::move(item.exposure));
+      } else {
+        s.stars_excluded += item.exposure.stars.size();
+        if (!options.collect_residuals) continue;
+        for (StarVerdict& v : excluded_verdicts(item, data.info)) s.excluded.push_back(std::move(v));
+      }
+    }
+  };
+  // The order the MEKF needs (and run_mekf uses): each exposure before the gyro sample covering it.
+  std::size_t next = 0;
+  for (std::size_t k = 0; k < data.gyro.size(); ++k) {
+    while (next < data.exposures.size() && data.exposures[next].t <= data.gyro[k].t) monitor.add_exposure(data.exposures[next++]);
+    monitor.add_gyro(data.gyro[k]);
+    if (k % 4096 == 0) {
+      drain();
+      if (progress) progress("screening for sensor faults", static_cast<double>(k) / static_cast<double>(data.gyro.size()));
+    }
+  }
+  while (next < data.exposures.size()) monitor.add_exposure(data.exposures[next++]);
+  monitor.finish();
+  drain();
+  s.faults = monitor.events();
+  return s;
+}
+
 EstimateResult run_estimator(const io::Dataset& data, const EstimateOptions& options, const ProgressFn& progress) {
   if (data.gyro.size() < 2) throw std::invalid_argument("the gyro record has fewer than two samples");
   if (data.exposures.empty()) throw std::invalid_argument("the dataset has no star exposures");
   const auto start = std::chrono::steady_clock::now();
   EstimateResult result;
   if (options.method == Method::batch) {
-    result = run_batch(data, options, progress);
+    // The batch needs the whole record anyway: it is screened into a copy.
+    if (options.fault_detection) {
+      ScreenedDataset screened = screen_dataset(data, options, progress);
+      if (screened.data.exposures.empty()) {
+        throw std::invalid_argument(fmt::format("every star exposure was excluded as faulty ({} fault events)",
+                                                screened.faults.size()));
+      }
+      result = run_batch(screened.data, options, progress);
+      if (options.collect_residuals && !screened.excluded.empty()) {
+        result.residuals.insert(result.residuals.end(), std::make_move_iterator(screened.excluded.begin()),
+                                std::make_move_iterator(screened.excluded.end()));
+        std::stable_sort(result.residuals.begin(), result.residuals.end(),
+                         [](const StarVerdict& a, const StarVerdict& b) { return a.t < b.t; });
+      }
+      report_faults(result, std::move(screened.faults), screened.stars_excluded);
+    } else {
+      result = run_batch(data, options, progress);
+    }
     result.row_count = result.rows.size();
   } else {
     FilterInputs in;
