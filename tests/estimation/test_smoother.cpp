@@ -370,5 +370,64 @@ TEST(RtsSmoother, StoresOnlyMeasurementEpochsWithBoundedSizeAndRejectsDisorder) 
   EXPECT_THROW(sm.add(ep.front()), SmootherError);
 }
 
+// After the last exposure smooth_at passes on the forward prediction, one sample at a time: it
+// must be the filter's own prediction at every later gyro sample (the MEKF's propagation code, an
+// independent implementation of the same exact step). The stream overload gives what the span
+// overload gives, without holding the samples after the last epoch.
+TEST(RtsSmoother, SmoothAtAfterTheLastEpochIsTheFiltersPrediction) {
+  SimConfig cfg;
+  cfg.duration = 60.0;
+  cfg.gap_start = 30.0;  // no exposures after 30 s
+  cfg.gap_end = 1e9;
+  const SimData d = simulate(cfg, 8);
+  MekfParameters p = params_for(cfg, 1e-4);
+  p.output_gyro_samples = true;
+  Mekf f(p);
+  feed(f, d.gyro, d.exposures);
+  RtsSmoother sm(p.gyro);
+  std::vector<MekfEpoch> predicted;
+  double t_last = 0.0;
+  for (const MekfEpoch& e : f.take_epochs()) {
+    sm.add(e);
+    if (e.kind == MekfEpoch::Kind::measurement) {
+      t_last = e.t;
+      predicted.clear();
+    } else if (e.t > t_last) {
+      predicted.push_back(e);
+    }
+  }
+  ASSERT_GT(predicted.size(), 100u);
+  const std::vector<SmoothedEpoch> s = sm.smooth();
+  const std::vector<SmoothedEpoch> all = sm.smooth_at(d.gyro, s);
+  std::vector<SmoothedEpoch> streamed;
+  std::size_t j = 0, pulled = 0;
+  sm.smooth_at(
+      [&](GyroSample& g) {
+        if (j == d.gyro.size()) return false;
+        g = d.gyro[j++];
+        ++pulled;
+        return true;
+      },
+      s, [&](const SmoothedEpoch& e) { streamed.push_back(e); });
+  EXPECT_EQ(pulled, d.gyro.size());
+  ASSERT_EQ(streamed.size(), all.size());
+  for (std::size_t k = 0; k < all.size(); ++k) {
+    ASSERT_EQ(streamed[k].t, all[k].t);
+    EXPECT_EQ(streamed[k].q_I_B.xyzw(), all[k].q_I_B.xyzw());
+    EXPECT_EQ(streamed[k].P, all[k].P);
+  }
+  ASSERT_GE(all.size(), predicted.size());
+  const std::size_t first = all.size() - predicted.size();
+  EXPECT_EQ(all[first - 1].t, t_last);
+  for (std::size_t k = 0; k < predicted.size(); ++k) {
+    const SmoothedEpoch& a = all[first + k];
+    const MekfEpoch& e = predicted[k];
+    ASSERT_EQ(a.t, e.t);
+    EXPECT_LT(error_angle(a.q_I_B, e.q_I_B), 1e-12) << k;
+    EXPECT_LT((a.bias_B - e.bias_B).norm(), 1e-15) << k;
+    EXPECT_LT((a.P - e.P).norm(), 1e-9 * e.P.norm()) << k;
+  }
+}
+
 }  // namespace
 }  // namespace hamilton
