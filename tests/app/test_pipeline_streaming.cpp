@@ -193,7 +193,8 @@ TEST_F(StreamingPipeline, AnInputErrorMidwayLeavesNoOutput) {
   // Break stars.csv far into the record: the filter has produced rows by then.
   std::string stars = slurp(dir / "stars.csv");
   std::size_t pos = 0;
-  for (int i = 0; i < 400; ++i) pos = stars.find('\n', pos) + 1;
+  for (int i = 0; i < 200; ++i) pos = stars.find('\n', pos) + 1;
+  ASSERT_LT(pos, stars.size());
   stars.insert(pos, "oops\n");
   std::ofstream(dir / "stars.csv", std::ios::binary | std::ios::trunc) << stars;
   app::EstimateOptions o;
@@ -203,7 +204,7 @@ TEST_F(StreamingPipeline, AnInputErrorMidwayLeavesNoOutput) {
     ADD_FAILURE() << "no error";
   } catch (const InputError& e) {
     EXPECT_EQ(e.file(), (dir / "stars.csv").string());
-    EXPECT_EQ(e.line(), 401u);
+    EXPECT_EQ(e.line(), 201u);
   }
   // Neither output nor any temporary of them.
   std::vector<std::string> left;
