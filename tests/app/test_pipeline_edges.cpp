@@ -1,0 +1,80 @@
+// Edges of the record that used to be handled differently by the methods: star exposures outside
+// the gyro record (the MEKF dropped them uncounted, the batch refused the dataset). Every method
+// must now estimate from the exposures inside, count the outside stars as rejected, and log them.
+#include <hamilton/app/pipeline.hpp>
+#include <hamilton/core/kinematics.hpp>
+#include <hamilton/core/quaternion.hpp>
+#include <hamilton/core/rotation.hpp>
+#include <hamilton/estimation/mekf.hpp>
+#include <hamilton/io/dataset.hpp>
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstddef>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "testing/mekf_simulation.hpp"
+
+namespace hamilton {
+namespace {
+
+io::Dataset dataset_with_stars_outside_the_gyro(std::size_t& outside_stars, double& t_before, double& t_after) {
+  SimConfig cfg;
+  cfg.duration = 120.0;
+  const SimData d = simulate(cfg, 11u);
+  io::Dataset data;
+  const MekfParameters p = params_for(cfg, 1e-4);
+  data.info.epoch = "2026-03-20T00:00:00Z";
+  data.info.reference_frame = "ICRF";
+  data.info.gyro = p.gyro;
+  data.info.trackers = p.trackers;
+  data.gyro = d.gyro;
+  data.exposures = d.exposures;
+  // One exposure 2 s before the first gyro sample and one 2 s after the last: the same stars as
+  // their neighbours, so only their times are wrong.
+  StarExposure before = data.exposures.front();
+  t_before = data.gyro.front().t - 2.0;
+  before.t = t_before;
+  StarExposure after = data.exposures.back();
+  t_after = data.gyro.back().t + 2.0;
+  after.t = t_after;
+  outside_stars = before.stars.size() + after.stars.size();
+  data.exposures.insert(data.exposures.begin(), before);
+  data.exposures.push_back(after);
+  return data;
+}
+
+TEST(PipelineEdges, StarsOutsideTheGyroRecordAreCountedAndLoggedByEveryMethod) {
+  std::size_t outside = 0;
+  double t_before = 0.0, t_after = 0.0;
+  const io::Dataset data = dataset_with_stars_outside_the_gyro(outside, t_before, t_after);
+  std::size_t total = 0;
+  for (const StarExposure& e : data.exposures) total += e.stars.size();
+  for (const app::Method method : {app::Method::mekf, app::Method::smoother, app::Method::batch}) {
+    app::EstimateOptions o;
+    o.method = method;
+    o.collect_residuals = true;
+    const app::EstimateResult r = app::run_estimator(data, o);
+    SCOPED_TRACE(app::to_string(method));
+    EXPECT_FALSE(r.rows.empty());
+    // Every star is accounted for: used, or rejected (the outside ones among them).
+    EXPECT_EQ(r.stars_used + r.stars_rejected, total);
+    EXPECT_GE(r.stars_rejected, outside);
+    std::size_t logged_before = 0, logged_after = 0;
+    for (const app::StarVerdict& v : r.residuals) {
+      if (v.t == t_before) logged_before += v.rejected ? 1 : 0;
+      if (v.t == t_after) logged_after += v.rejected ? 1 : 0;
+    }
+    EXPECT_EQ(logged_before + logged_after, outside);
+    // No row outside the gyro record.
+    EXPECT_GE(r.rows.front().t, data.gyro.front().t);
+    EXPECT_LE(r.rows.back().t, data.gyro.back().t);
+    EXPECT_TRUE(r.distrust.empty());
+  }
+}
+
+}  // namespace
+}  // namespace hamilton
