@@ -545,7 +545,10 @@ struct FaultMonitor::Impl {
     // The best agreeing pair: an entry with an older candidate, or two trackers at this time.
     double best = std::numeric_limits<double>::infinity();
     std::optional<std::size_t> best_entry;
-    std::optional<std::size_t> anchor_candidate, anchor_entry;
+    // Index of the agreeing older candidate or same-time entry; kNone when absent (a plain index:
+    // g++ 12 -O3 misreports optional<size_t> here as maybe-uninitialized).
+    constexpr std::size_t kNone = std::numeric_limits<std::size_t>::max();
+    std::size_t anchor_candidate = kNone, anchor_entry = kNone;
     for (std::size_t i = 0; i < entries.size(); ++i) {
       for (std::size_t c = 0; c < candidates.size(); ++c) {
         if (entries[i].echo && candidates[c].echo) continue;
@@ -555,7 +558,7 @@ struct FaultMonitor::Impl {
           best = m;
           best_entry = i;
           anchor_candidate = c;
-          anchor_entry.reset();
+          anchor_entry = kNone;
         }
       }
       for (std::size_t k = 0; k < entries.size(); ++k) {
@@ -564,7 +567,7 @@ struct FaultMonitor::Impl {
         if (m <= gate3 && m < best) {
           best = m;
           best_entry = i;
-          anchor_candidate.reset();
+          anchor_candidate = kNone;
           anchor_entry = k;
         }
       }
@@ -624,7 +627,7 @@ struct FaultMonitor::Impl {
     for (std::size_t c = 0; c < candidates.size(); ++c) {
       const auto [q, P] = candidate_at(candidates[c], g, t);
       const bool ok = triple ? (c == triple->first || c == triple->second)
-                             : (anchor_candidate && *anchor_candidate == c) ||
+                             : anchor_candidate == c ||
                                    mahalanobis2(boxminus(q, confirming.q_I_B), P + confirming.P) <= gate3;
       trusted_candidate[c] = ok;
       if (ok && !first) first = c;
@@ -634,7 +637,7 @@ struct FaultMonitor::Impl {
     }
     std::vector<bool> trusted_entry(entries.size(), false);
     for (std::size_t i = 0; i < entries.size(); ++i) {
-      trusted_entry[i] = i == *best_entry || (anchor_entry && *anchor_entry == i) ||
+      trusted_entry[i] = i == *best_entry || anchor_entry == i ||
                          (!triple && mahalanobis2(boxminus(entries[i].s.q_I_B, confirming.q_I_B), entries[i].s.P + confirming.P) <= gate3);
       if (!trusted_entry[i]) {
         ScreenedItem& item = held[entries[i].seq - held_base];
@@ -655,7 +658,7 @@ struct FaultMonitor::Impl {
       init_P = candidates[*first].P0;
       init_t = candidates[*first].t0;
     } else {
-      const std::size_t i = anchor_entry ? std::min(*anchor_entry, *best_entry) : *best_entry;
+      const std::size_t i = anchor_entry != kNone ? std::min(anchor_entry, *best_entry) : *best_entry;
       init_seq = entries[i].seq;
       init_q = entries[i].s.q_I_B;
       init_P = entries[i].s.P;

@@ -133,10 +133,18 @@ long temp_owner(std::string_view name, std::string_view head, std::string_view o
   return 0;
 }
 
+// ".PREFIX.hmtmp-", the start of every temporary name of `base`. Built with append: g++ 12 -O3
+// reports a false -Wrestrict for a chain of operator+ here.
+std::string temp_head(const std::string& base) {
+  std::string head = ".";
+  head.append(temp_prefix(base)).append(kTempMarker);
+  return head;
+}
+
 // Removes the temporaries of `base` in `dir` left by processes that no longer exist. Errors are
 // ignored: this is housekeeping, and the write itself must not fail because of it.
 void remove_stale_temporaries(const fs::path& dir, const std::string& base) {
-  const std::string head = "." + temp_prefix(base) + std::string(kTempMarker);
+  const std::string head = temp_head(base);
   const std::string old_head = base + ".tmp.";
   const long self = static_cast<long>(::getpid());
   std::error_code ec;
@@ -259,7 +267,8 @@ AtomicFile::AtomicFile(fs::path target) : state_(std::make_unique<State>()) {
   if (ec) throw file_error(ec.value(), "cannot create a temporary file for", s.target);
   s.resolved = s.dir / base;
   remove_stale_temporaries(s.dir, base);
-  const std::string head = "." + temp_prefix(base) + std::string(kTempMarker) + std::to_string(::getpid()) + "-";
+  std::string head = temp_head(base);
+  head.append(std::to_string(::getpid())).append("-");
   for (int attempt = 0; attempt < 100; ++attempt) {
     fs::path temp = s.dir / (head + random_salt());
     const int fd = ::open(temp.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0666);
