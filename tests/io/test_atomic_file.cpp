@@ -23,7 +23,6 @@
 #include <algorithm>
 #include <cstring>
 #include <fstream>
-#include <regex>
 #include <sstream>
 #include <string>
 #include <system_error>
@@ -274,8 +273,13 @@ TEST(AtomicFileTemporaries, NameIsHiddenAndRecognizable) {
   TempDir dir("atomic");
   AtomicFile f(dir.path / "out.csv");
   const std::string name = f.temporary_path().filename().string();
-  EXPECT_TRUE(std::regex_match(name, std::regex("\\.out\\.csv\\.hmtmp-" + std::to_string(::getpid()) + "-[0-9a-z]{6}")))
-      << name;
+  // ".out.csv.hmtmp-PID-" then 6 of [0-9a-z] (checked by hand: g++ 12 warns inside <regex> at -O2).
+  const std::string head = ".out.csv.hmtmp-" + std::to_string(::getpid()) + "-";
+  ASSERT_EQ(name.size(), head.size() + 6) << name;
+  EXPECT_EQ(name.substr(0, head.size()), head) << name;
+  for (const char c : name.substr(head.size())) {
+    EXPECT_TRUE((c >= '0' && c <= '9') || (c >= 'a' && c <= 'z')) << name;
+  }
 }
 
 TEST(AtomicFileTemporaries, NameNearNameMaxWorks) {
