@@ -404,7 +404,11 @@ TEST_F(EstimateCli, AnEstimateTheModelRejectsExitsThreeWithItsReasons) {
     EXPECT_EQ(r.code, 3) << method << ": " << r.output;
     EXPECT_TRUE(fs::exists(out)) << method;  // the estimate is still written
     EXPECT_NE(r.output.find("but not trustworthy"), std::string::npos) << method << ": " << r.output;
-    EXPECT_NE(r.output.find("the residuals do not fit the model"), std::string::npos) << method << ": " << r.output;
+    // The fit test or the rejected fraction (the fault monitor may isolate the trackers whose stars
+    // the model rejects, which leaves the filter few stars, almost all rejected).
+    EXPECT_TRUE(r.output.find("the residuals do not fit the model") != std::string::npos ||
+                r.output.find("tested stars") != std::string::npos)
+        << method << ": " << r.output;
   }
   const CliRun j = hamilton("estimate " + q(bad) + " --method smoother --json --out " + q(tmp.path / "s.csv"), true);
   EXPECT_EQ(j.code, 3) << j.output;
@@ -412,7 +416,10 @@ TEST_F(EstimateCli, AnEstimateTheModelRejectsExitsThreeWithItsReasons) {
   EXPECT_EQ(doc["untrustworthy"], 1);
   EXPECT_FALSE(doc["datasets"][0]["ok"].get<bool>());
   EXPECT_FALSE(doc["datasets"][0]["distrust"].empty());
-  EXPECT_GT(doc["datasets"][0]["fit"]["normalized_rms"].get<double>(), doc["datasets"][0]["fit"]["limit_rms"].get<double>());
+  const nlohmann::json& fit = doc["datasets"][0]["fit"];
+  EXPECT_TRUE(fit["normalized_rms"].get<double>() > fit["limit_rms"].get<double>() ||
+              fit["rejected"].get<double>() > 0.25 * fit["tested"].get<double>())
+      << fit.dump();
   // --accept-poor-fit: exit 0 for a user who wants the file anyway, still with the warning.
   const CliRun a = hamilton("estimate " + q(bad) + " --accept-poor-fit --quiet --out " + q(tmp.path / "a.csv"));
   EXPECT_EQ(a.code, 0) << a.output;
