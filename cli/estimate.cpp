@@ -116,10 +116,11 @@ Outcome run_one(const Job& job, const app::EstimateOptions& options, app::Output
     // published together at the end. The estimate's time includes the reading and writing it
     // interleaves; read_seconds is dataset.json's (and the batch's whole dataset).
     const auto t0 = std::chrono::steady_clock::now();
-    o.trackers = io::read_dataset_info(job.dataset).trackers;  // to name the trackers of fault reports
+    io::DatasetInfo info;
     o.result = app::estimate_files(job.dataset, options, job.out, format, residuals,
                                    [&](std::string_view stage, double f) { progress.update(stage, f); },
-                                   &o.read_seconds);
+                                   &o.read_seconds, &info);
+    o.trackers = info.trackers;  // to name the trackers of fault reports
     o.write_seconds = std::max(0.0, seconds_since(t0) - o.read_seconds - o.result.estimate_seconds);
     progress.done();
     o.ok = true;

@@ -169,10 +169,11 @@ FaultMonitorParameters monitor_parameters(const io::DatasetInfo& info, const Est
   return p;
 }
 
-// The log entries of an exposure the fault monitor excluded: every star rejected, with the fault.
-std::vector<StarVerdict> excluded_verdicts(const ScreenedItem& item, const io::DatasetInfo& info) {
+}  // namespace
+
+std::vector<StarVerdict> rejected_exposure_verdicts(const StarExposure& e, const io::DatasetInfo& info,
+                                                   const std::string& verdict) {
   std::vector<StarVerdict> out;
-  const StarExposure& e = item.exposure;
   const double default_sigma = e.tracker < info.trackers.size() ? info.trackers[e.tracker].sigma : 0.0;
   for (std::size_t i = 0; i < e.stars.size(); ++i) {
     StarVerdict v;
@@ -182,10 +183,17 @@ std::vector<StarVerdict> excluded_verdicts(const ScreenedItem& item, const io::D
     v.star_id = e.stars[i].star_id;
     v.sigma = e.stars[i].sigma > 0.0 ? e.stars[i].sigma : default_sigma;
     v.rejected = true;
-    v.verdict = fmt::format("fault: {}", to_string(item.reason));
+    v.verdict = verdict;
     out.push_back(std::move(v));
   }
   return out;
+}
+
+namespace {
+
+// The log entries of an exposure the fault monitor excluded: every star rejected, with the fault.
+std::vector<StarVerdict> excluded_verdicts(const ScreenedItem& item, const io::DatasetInfo& info) {
+  return rejected_exposure_verdicts(item.exposure, info, fmt::format("fault: {}", to_string(item.reason)));
 }
 
 // The faults into the result: the summary, and the distrust when a fault made part of the
@@ -605,7 +613,7 @@ void commit_outputs(io::OutputSet& outputs, const std::filesystem::path& name) {
 EstimateResult estimate_files(const std::filesystem::path& dir, const EstimateOptions& options,
                               const std::filesystem::path& out, OutputFormat format,
                               const std::filesystem::path& residuals, const ProgressFn& progress,
-                              double* read_seconds) {
+                              double* read_seconds, io::DatasetInfo* info_out) {
   const auto t0 = std::chrono::steady_clock::now();
   if (progress) progress("reading " + dir.string(), -1.0);
   // All or nothing: every output is complete before any is published, the residual log first and
@@ -614,6 +622,7 @@ EstimateResult estimate_files(const std::filesystem::path& dir, const EstimateOp
   if (options.method == Method::batch) {
     const io::Dataset data = io::load_dataset(dir, io::TruthLoading::skip);
     if (read_seconds) *read_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    if (info_out) *info_out = data.info;
     EstimateResult result = run_estimator(data, options, progress);
     if (progress) progress("writing " + out.string(), -1.0);
     if (!residuals.empty()) stage_residuals(outputs, residuals, data.info, result.residuals);
@@ -625,6 +634,7 @@ EstimateResult estimate_files(const std::filesystem::path& dir, const EstimateOp
   }
   const io::DatasetInfo info = io::read_dataset_info(dir);
   if (read_seconds) *read_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  if (info_out) *info_out = info;
   // Every output goes to its temporary as the rows come.
   std::optional<io::EstimateWriter> csv;
   std::vector<AttitudeSample> aem;

@@ -99,14 +99,7 @@ EstimateResult run_batch(const io::Dataset& data, const EstimateOptions& options
       }
       outside_stars += e.stars.size();
       if (!options.collect_residuals) continue;
-      for (std::size_t i = 0; i < e.stars.size(); ++i) {
-        StarVerdict v;
-        v.t = e.t;
-        v.tracker = e.tracker;
-        v.index = i;
-        v.star_id = e.stars[i].star_id;
-        v.rejected = true;
-        v.verdict = "outside gyro record";
+      for (StarVerdict& v : rejected_exposure_verdicts(e, data.info, "outside gyro record")) {
         outside_log.push_back(std::move(v));
       }
     }

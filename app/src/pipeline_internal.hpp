@@ -20,6 +20,11 @@ struct ScreenedDataset {
 };
 ScreenedDataset screen_dataset(const io::Dataset& data, const EstimateOptions& options, const ProgressFn& progress);
 
+/// The residual-log entries of an exposure left out as a whole (by the fault monitor, or outside
+/// the gyro record): every star rejected with `verdict`, σ its own or its tracker's.
+std::vector<StarVerdict> rejected_exposure_verdicts(const StarExposure& exposure, const io::DatasetInfo& info,
+                                                   const std::string& verdict);
+
 /// The batch method (pipeline_batch.cpp, the only unit of the program that uses the batch solver).
 EstimateResult run_batch(const io::Dataset& data, const EstimateOptions& options, const ProgressFn& progress);
 

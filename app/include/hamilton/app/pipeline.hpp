@@ -241,10 +241,10 @@ class ResidualWriter {
 /// before the data, so an AEM is formatted at the end from the rows kept as AttitudeSamples
 /// (about 80 bytes each). The batch loads the whole dataset (io::load_dataset without truth).
 /// Returns the result without rows; `read_seconds` gets the time spent reading dataset.json (and,
-/// for the batch, the data).
+/// for the batch, the data), and `info` the dataset.json it read (to name trackers in reports).
 EstimateResult estimate_files(const std::filesystem::path& dir, const EstimateOptions& options,
                               const std::filesystem::path& out, OutputFormat format,
                               const std::filesystem::path& residuals, const ProgressFn& progress = {},
-                              double* read_seconds = nullptr);
+                              double* read_seconds = nullptr, io::DatasetInfo* info = nullptr);
 
 }  // namespace hamilton::app
