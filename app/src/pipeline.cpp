@@ -127,15 +127,6 @@ class RowQueue {
 
 bool is_rejection(Verdict v) { return v != Verdict::accepted && v != Verdict::used_for_initialization; }
 
-// The inputs of one filter run: the gyro record (which the smoother reads a second time for its
-// rows at gyro times) and the star exposures, each in file order.
-struct FilterInputs {
-  using GyroSource = std::function<bool(GyroSample&)>;
-  std::function<GyroSource()> open_gyro;
-  std::function<bool(StarExposure&)> next_exposure;
-  std::size_t gyro_count = 0;  // for the progress fraction; 0 = unknown
-};
-
 // The epochs that one input step drained from the filter, with the gyro sample times around them:
 // a measurement epoch at gyro_t or prev_gyro_t is at a gyro sample time (prev_gyro_t matters only
 // after the first sample, which starts the clock and processes nothing).
@@ -161,6 +152,8 @@ void take_outside(Mekf& filter, std::vector<MeasurementRecord>& outside) {
   }
 }
 
+}  // namespace
+
 FaultMonitorParameters monitor_parameters(const io::DatasetInfo& info, const EstimateOptions& options) {
   FaultMonitorParameters p = options.faults;
   p.gyro = info.gyro;
@@ -168,8 +161,6 @@ FaultMonitorParameters monitor_parameters(const io::DatasetInfo& info, const Est
   p.default_bias_sigma = options.mekf.default_bias_sigma;
   return p;
 }
-
-}  // namespace
 
 std::vector<StarVerdict> rejected_exposure_verdicts(const StarExposure& e, const io::DatasetInfo& info,
                                                    const std::string& verdict) {
@@ -189,15 +180,10 @@ std::vector<StarVerdict> rejected_exposure_verdicts(const StarExposure& e, const
   return out;
 }
 
-namespace {
-
-// The log entries of an exposure the fault monitor excluded: every star rejected, with the fault.
-std::vector<StarVerdict> excluded_verdicts(const ScreenedItem& item, const io::DatasetInfo& info) {
-  return rejected_exposure_verdicts(item.exposure, info, fmt::format("fault: {}", to_string(item.reason)));
+std::vector<StarVerdict> excluded_verdicts(const StarExposure& exposure, FaultKind reason, const io::DatasetInfo& info) {
+  return rejected_exposure_verdicts(exposure, info, fmt::format("fault: {}", to_string(reason)));
 }
 
-// The faults into the result: the summary, and the distrust when a fault made part of the
-// record untrustworthy.
 void report_faults(EstimateResult& result, std::vector<FaultEvent> faults, std::size_t stars_excluded) {
   result.faults = std::move(faults);
   result.stars_rejected += stars_excluded;
@@ -212,6 +198,8 @@ void report_faults(EstimateResult& result, std::vector<FaultEvent> faults, std::
                                           f.t_first, f.t_last, f.count, f.detail.empty() ? "" : ": " + f.detail));
   }
 }
+
+namespace {
 
 // The one MEKF loop of the program: every gyro sample and every star exposure passes here, in
 // time order (an exposure goes in before the gyro sample whose interval contains it, where it
@@ -228,8 +216,9 @@ void run_mekf(const io::DatasetInfo& info, const MekfParameters& params, const E
   std::optional<FaultMonitor> monitor;
   if (options.fault_detection) monitor.emplace(monitor_parameters(info, options));
   const FilterInputs::GyroSource next_gyro = in.open_gyro();
+  const FilterInputs::ExposureSource next_exposure = in.open_exposures();
   StarExposure exposure;
-  bool have_exposure = in.next_exposure(exposure);
+  bool have_exposure = next_exposure(exposure);
   const bool any_exposure = have_exposure;
   GyroSample sample;
   DrainedEpochs drained;
@@ -264,7 +253,7 @@ void run_mekf(const io::DatasetInfo& info, const MekfParameters& params, const E
   while (next_gyro(sample)) {
     while (have_exposure && exposure.t <= sample.t) {
       add_exposure(exposure);
-      have_exposure = in.next_exposure(exposure);
+      have_exposure = next_exposure(exposure);
     }
     if (monitor) {
       monitor->add_gyro(sample);
@@ -282,7 +271,7 @@ void run_mekf(const io::DatasetInfo& info, const MekfParameters& params, const E
   }
   while (have_exposure) {
     add_exposure(exposure);
-    have_exposure = in.next_exposure(exposure);
+    have_exposure = next_exposure(exposure);
   }
   if (monitor) {
     monitor->finish();
@@ -347,7 +336,7 @@ EstimateResult run_filter_or_smoother(const io::DatasetInfo& info, const FilterI
   const auto on_excluded = [&](const ScreenedItem& item) {
     stars_excluded += item.exposure.stars.size();
     if (!options.collect_residuals) return;
-    for (StarVerdict& v : excluded_verdicts(item, info)) {
+    for (StarVerdict& v : excluded_verdicts(item.exposure, item.reason, info)) {
       if (sink.residual) {
         sink.residual(v);
       } else {
@@ -414,98 +403,54 @@ std::function<bool(T&)> from_vector(const std::vector<T>& items) {
 
 }  // namespace
 
-ScreenedDataset screen_dataset(const io::Dataset& data, const EstimateOptions& options, const ProgressFn& progress) {
-  FaultMonitor monitor(monitor_parameters(data.info, options));
-  ScreenedDataset s;
-  s.data.info = data.info;
-  s.data.gyro.reserve(data.gyro.size());
-  s.data.exposures.reserve(data.exposures.size());
-  const auto drain = [&] {
-    for (ScreenedItem& item : monitor.take_output()) {
-      if (item.kind == ScreenedItem::Kind::gyro) {
-        s.data.gyro.push_back(item.gyro);
-      } else if (!item.excluded) {
-        s.data.exposures.push_back(std::move(item.exposure));
-      } else {
-        s.stars_excluded += item.exposure.stars.size();
-        if (!options.collect_residuals) continue;
-        for (StarVerdict& v : excluded_verdicts(item, data.info)) s.excluded.push_back(std::move(v));
-      }
-    }
-  };
-  // The order the MEKF needs (and run_mekf uses): each exposure before the gyro sample covering it.
-  std::size_t next = 0;
-  for (std::size_t k = 0; k < data.gyro.size(); ++k) {
-    while (next < data.exposures.size() && data.exposures[next].t <= data.gyro[k].t) monitor.add_exposure(data.exposures[next++]);
-    monitor.add_gyro(data.gyro[k]);
-    if (k % 4096 == 0) {
-      drain();
-      if (progress) progress("screening for sensor faults", static_cast<double>(k) / static_cast<double>(data.gyro.size()));
-    }
-  }
-  while (next < data.exposures.size()) monitor.add_exposure(data.exposures[next++]);
-  monitor.finish();
-  drain();
-  s.faults = monitor.events();
-  return s;
+namespace {
+
+FilterInputs inputs_in_memory(const io::Dataset& data) {
+  FilterInputs in;
+  in.open_gyro = [&data] { return from_vector(data.gyro); };
+  in.open_exposures = [&data] { return from_vector(data.exposures); };
+  in.gyro_count = data.gyro.size();
+  return in;
 }
+
+FilterInputs inputs_from_files(const std::filesystem::path& dir, const io::DatasetInfo& info) {
+  FilterInputs in;
+  in.open_gyro = [path = dir / info.gyro_file]() -> FilterInputs::GyroSource {
+    auto reader = std::make_shared<io::GyroReader>(path);
+    return [reader](GyroSample& g) { return reader->next(g); };
+  };
+  in.open_exposures = [path = dir / info.stars_file, &info]() -> FilterInputs::ExposureSource {
+    auto reader = std::make_shared<io::StarReader>(path, info.trackers);
+    return [reader](StarExposure& e) { return reader->next(e); };
+  };
+  return in;
+}
+
+EstimateResult run_inputs(const io::DatasetInfo& info, const FilterInputs& in, const EstimateOptions& options,
+                          const EstimateSink& sink, const ProgressFn& progress) {
+  const auto start = std::chrono::steady_clock::now();
+  EstimateResult result = options.method == Method::batch ? run_batch(info, in, options, sink, progress)
+                                                          : run_filter_or_smoother(info, in, options, sink, progress);
+  result.estimate_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return result;
+}
+
+}  // namespace
 
 EstimateResult run_estimator(const io::Dataset& data, const EstimateOptions& options, const ProgressFn& progress) {
   if (data.gyro.size() < 2) throw std::invalid_argument("the gyro record has fewer than two samples");
   if (data.exposures.empty()) throw std::invalid_argument("the dataset has no star exposures");
-  const auto start = std::chrono::steady_clock::now();
-  EstimateResult result;
-  if (options.method == Method::batch) {
-    // The batch needs the whole record anyway: it is screened into a copy.
-    if (options.fault_detection) {
-      ScreenedDataset screened = screen_dataset(data, options, progress);
-      if (screened.data.exposures.empty()) {
-        throw std::invalid_argument(fmt::format("every star exposure was excluded as faulty ({} fault events)",
-                                                screened.faults.size()));
-      }
-      result = run_batch(screened.data, options, progress);
-      if (options.collect_residuals && !screened.excluded.empty()) {
-        result.residuals.insert(result.residuals.end(), std::make_move_iterator(screened.excluded.begin()),
-                                std::make_move_iterator(screened.excluded.end()));
-        std::stable_sort(result.residuals.begin(), result.residuals.end(),
-                         [](const StarVerdict& a, const StarVerdict& b) { return a.t < b.t; });
-      }
-      report_faults(result, std::move(screened.faults), screened.stars_excluded);
-    } else {
-      result = run_batch(data, options, progress);
-    }
-    result.row_count = result.rows.size();
-  } else {
-    FilterInputs in;
-    in.open_gyro = [&data] { return from_vector(data.gyro); };
-    in.next_exposure = from_vector(data.exposures);
-    in.gyro_count = data.gyro.size();
-    std::vector<io::EstimateRow> rows;
-    const EstimateSink sink{[&rows](const io::EstimateRow& r) { rows.push_back(r); }, {}};
-    result = run_filter_or_smoother(data.info, in, options, sink, progress);
-    result.rows = std::move(rows);
-  }
-  result.estimate_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  std::vector<io::EstimateRow> rows;
+  const EstimateSink sink{[&rows](const io::EstimateRow& r) { rows.push_back(r); }, {}};
+  EstimateResult result = run_inputs(data.info, inputs_in_memory(data), options, sink, progress);
+  result.rows = std::move(rows);
   return result;
 }
 
 EstimateResult run_estimator_streaming(const std::filesystem::path& dir, const io::DatasetInfo& info,
                                        const EstimateOptions& options, const EstimateSink& sink,
                                        const ProgressFn& progress) {
-  if (options.method == Method::batch) {
-    throw std::invalid_argument("run_estimator_streaming: the batch needs the whole record (use run_estimator)");
-  }
-  const auto start = std::chrono::steady_clock::now();
-  io::StarReader stars(dir / info.stars_file, info.trackers);
-  FilterInputs in;
-  in.open_gyro = [&]() -> FilterInputs::GyroSource {
-    auto reader = std::make_shared<io::GyroReader>(dir / info.gyro_file);
-    return [reader](GyroSample& g) { return reader->next(g); };
-  };
-  in.next_exposure = [&stars](StarExposure& e) { return stars.next(e); };
-  EstimateResult result = run_filter_or_smoother(info, in, options, sink, progress);
-  result.estimate_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  return result;
+  return run_inputs(info, inputs_from_files(dir, info), options, sink, progress);
 }
 
 namespace {
@@ -619,19 +564,6 @@ EstimateResult estimate_files(const std::filesystem::path& dir, const EstimateOp
   // All or nothing: every output is complete before any is published, the residual log first and
   // the estimate (the run's index file) last.
   io::OutputSet outputs;
-  if (options.method == Method::batch) {
-    const io::Dataset data = io::load_dataset(dir, io::TruthLoading::skip);
-    if (read_seconds) *read_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    if (info_out) *info_out = data.info;
-    EstimateResult result = run_estimator(data, options, progress);
-    if (progress) progress("writing " + out.string(), -1.0);
-    if (!residuals.empty()) stage_residuals(outputs, residuals, data.info, result.residuals);
-    stage_estimate(outputs, out, data.info, result, format);
-    commit_outputs(outputs, out);
-    result.rows.clear();
-    result.residuals.clear();
-    return result;
-  }
   const io::DatasetInfo info = io::read_dataset_info(dir);
   if (read_seconds) *read_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   if (info_out) *info_out = info;

@@ -1,5 +1,11 @@
 // The batch method of the pipeline, in its own translation unit: only this file of the program
 // sees the batch solver (and through its sources, Ceres).
+//
+// The record is read twice and never held: a first pass finds its extent (the window grid needs the
+// first and last usable exposure) and runs the fault monitor, which is causal and bounded, keeping
+// only what it changed (the repaired gyro samples and the excluded exposures, by position); the
+// second pass reads the data window by window, screened the same way, and passes each estimate on
+// as soon as no later window can change it. Memory is then that of the windows that overlap.
 #include <hamilton/app/pipeline.hpp>
 
 #include "pipeline_internal.hpp"
@@ -10,11 +16,14 @@
 #include <fmt/format.h>
 
 #include <algorithm>
+#include <cmath>
 #include <iterator>
-#include <span>
+#include <limits>
 #include <map>
+#include <optional>
 #include <set>
 #include <tuple>
+#include <utility>
 
 namespace hamilton::app {
 
@@ -30,87 +39,332 @@ const char* stage_name(batch::BatchProgress::Stage s) {
   return "batch";
 }
 
-// The residual of every star at the solution, with the edits marked: the solver reports what it
-// left out, and this recomputes the rest with the shared measurement model. The fit test's
-// statistic is accumulated on the way; the log itself is kept only when `keep`.
-void collect_residuals(const io::DatasetInfo& info, std::span<const StarExposure> exposures, const batch::BatchResult& r,
-                       EstimateResult& result, bool keep) {
-  std::map<std::tuple<double, std::size_t, std::size_t>, const batch::EditRecord*> edited;
-  for (const batch::EditRecord& e : r.edits) edited[{e.t, e.tracker, e.index}] = &e;
-  std::size_t k = 0;
-  std::vector<const StarExposure*> order;
-  order.reserve(exposures.size());
-  for (const StarExposure& e : exposures) order.push_back(&e);
-  std::stable_sort(order.begin(), order.end(), [](const StarExposure* a, const StarExposure* b) { return a->t < b->t; });
-  for (const StarExposure* e : order) {
-    while (k + 1 < r.epochs.size() && r.epochs[k].t < e->t) ++k;
-    if (r.epochs.empty() || r.epochs[k].t != e->t) continue;
-    const StarTracker& tracker = info.trackers.at(e->tracker);
-    for (std::size_t i = 0; i < e->stars.size(); ++i) {
-      StarObservation obs = e->stars[i];
-      if (!(obs.sigma > 0.0)) obs.sigma = tracker.sigma;
-      StarVerdict s;
-      s.t = e->t;
-      s.tracker = e->tracker;
-      s.index = i;
-      s.star_id = obs.star_id;
-      const auto it = edited.find({e->t, e->tracker, i});
-      if (it != edited.end() && it->second->reason == batch::EditReason::invalid) {
-        s.rejected = true;
-        s.verdict = "invalid";
-        if (keep) result.residuals.push_back(std::move(s));
+// What the first pass learns about the record.
+struct RecordScan {
+  std::size_t gyro_samples = 0;
+  double gyro_first = 0.0, gyro_last = 0.0;
+  std::size_t exposures = 0;
+  // The exposures the batch uses (inside the gyro record, not excluded as faulty).
+  std::size_t used_exposures = 0, used_stars = 0;
+  double t_first = 0.0, t_last = 0.0;
+  // Position in the gyro record → the repaired sample; position in the exposure stream → the fault.
+  std::vector<std::pair<std::size_t, GyroSample>> repairs;
+  std::vector<std::pair<std::size_t, FaultKind>> excluded;
+  std::vector<FaultEvent> faults;
+};
+
+// The first pass, in the MEKF's order (an exposure before the gyro sample whose interval contains
+// it), through the fault monitor when it is on. An exposure the monitor releases was fed before a
+// sample at or after its time, and that sample has been read by then: it is inside the gyro record
+// exactly when its time is at most the latest sample read.
+RecordScan scan_record(const io::DatasetInfo& info, const FilterInputs& in, const EstimateOptions& options,
+                       const ProgressFn& progress) {
+  RecordScan s;
+  std::optional<FaultMonitor> monitor;
+  if (options.fault_detection) monitor.emplace(monitor_parameters(info, options));
+  double latest = -std::numeric_limits<double>::infinity();
+  std::size_t gyro_out = 0, exposure_out = 0;
+  const auto on_gyro = [&](const GyroSample& g, bool repaired) {
+    if (repaired) s.repairs.emplace_back(gyro_out, g);
+    ++gyro_out;
+  };
+  const auto on_exposure = [&](const StarExposure& e, bool excluded, FaultKind reason) {
+    const std::size_t index = exposure_out++;
+    if (excluded) {
+      s.excluded.emplace_back(index, reason);
+      return;
+    }
+    if (s.gyro_samples == 0 || e.t < s.gyro_first || e.t > latest) return;
+    if (s.used_exposures == 0) s.t_first = e.t;
+    s.t_last = std::max(s.t_last, e.t);
+    ++s.used_exposures;
+    s.used_stars += e.stars.size();
+  };
+  const auto drain = [&] {
+    for (ScreenedItem& item : monitor->take_output()) {
+      if (item.kind == ScreenedItem::Kind::gyro) {
+        on_gyro(item.gyro, item.repaired);
+      } else {
+        on_exposure(item.exposure, item.excluded, item.reason);
+      }
+    }
+  };
+  const auto add_exposure = [&](const StarExposure& e) {
+    ++s.exposures;
+    if (monitor) {
+      monitor->add_exposure(e);
+    } else {
+      on_exposure(e, false, FaultKind::tracker_inconsistent);
+    }
+  };
+  const FilterInputs::GyroSource next_gyro = in.open_gyro();
+  const FilterInputs::ExposureSource next_exposure = in.open_exposures();
+  StarExposure exposure;
+  bool have_exposure = next_exposure(exposure);
+  GyroSample g;
+  const char* stage = monitor ? "batch: screening for sensor faults" : "batch: reading the record";
+  while (next_gyro(g)) {
+    if (s.gyro_samples++ == 0) s.gyro_first = g.t;
+    s.gyro_last = g.t;
+    latest = std::max(latest, g.t);
+    while (have_exposure && exposure.t <= g.t) {
+      add_exposure(exposure);
+      have_exposure = next_exposure(exposure);
+    }
+    if (monitor) {
+      monitor->add_gyro(g);
+      drain();
+    } else {
+      on_gyro(g, false);
+    }
+    if (progress && s.gyro_samples % 4096 == 0) {
+      if (in.gyro_count > 0) {
+        progress(stage, static_cast<double>(s.gyro_samples) / static_cast<double>(in.gyro_count));
+      } else {
+        progress(fmt::format("{}: t = {:.0f} s", stage, g.t), -1.0);
+      }
+    }
+  }
+  while (have_exposure) {
+    add_exposure(exposure);
+    have_exposure = next_exposure(exposure);
+  }
+  if (monitor) {
+    monitor->finish();
+    drain();
+    s.faults = monitor->events();
+  }
+  if (s.gyro_samples < 2) throw std::invalid_argument("the gyro record has fewer than two samples");
+  if (s.exposures == 0) throw std::invalid_argument("the dataset has no star exposures");
+  if (s.used_exposures == 0) {
+    if (s.excluded.size() == s.exposures) {
+      throw std::invalid_argument(
+          fmt::format("every star exposure was excluded as faulty ({} fault events)", s.faults.size()));
+    }
+    throw std::invalid_argument("no star exposure lies inside the gyro record");
+  }
+  if (s.used_stars == 0) throw std::invalid_argument("the star exposures inside the gyro record contain no stars");
+  return s;
+}
+
+// The second pass: the data of each window, read once, screened as the first pass decided.
+class WindowReader {
+ public:
+  WindowReader(const io::DatasetInfo& info, const FilterInputs& in, const EstimateOptions& options, RecordScan& scan)
+      : info_(info), options_(options), scan_(scan), next_gyro_(in.open_gyro()), next_exposure_(in.open_exposures()) {
+    have_exposure_ = next_exposure_(exposure_);
+  }
+
+  // Reads on until the buffers hold every exposure up to `end` and a gyro sample at or after it.
+  void read_to(double end) {
+    while (have_exposure_ && exposure_.t <= end) take_exposure();
+    while (!gyro_done_ && (gyro_.empty() || gyro_.back().t < end)) {
+      GyroSample g;
+      if (!next_gyro_(g)) {
+        gyro_done_ = true;
+        break;
+      }
+      if (repair_ < scan_.repairs.size() && scan_.repairs[repair_].first == gyro_index_) g = scan_.repairs[repair_++].second;
+      ++gyro_index_;
+      gyro_.push_back(g);
+    }
+  }
+  void read_all() {
+    while (have_exposure_) take_exposure();
+  }
+
+  // Drops the exposures before `t` and the gyro samples before the last one at or before
+  // `gyro_t` (≤ t).
+  void forget_before(double t, double gyro_t) {
+    std::erase_if(exposures_, [t](const StarExposure& e) { return e.t < t; });
+    const auto keep =
+        std::upper_bound(gyro_.begin(), gyro_.end(), gyro_t, [](double x, const GyroSample& g) { return x < g.t; });
+    if (keep != gyro_.begin()) gyro_.erase(gyro_.begin(), std::prev(keep));
+  }
+
+  const std::vector<GyroSample>& gyro() const { return gyro_; }
+  const std::vector<StarExposure>& exposures() const { return exposures_; }
+  // The log entries of the exposures left out as a whole (excluded as faulty, outside the gyro
+  // record), in file order, until taken.
+  std::vector<StarVerdict>& left_out() { return left_out_; }
+  std::size_t stars_excluded() const { return stars_excluded_; }
+  std::size_t stars_outside() const { return stars_outside_; }
+
+ private:
+  void take_exposure() {
+    const std::size_t index = exposure_index_++;
+    if (excluded_ < scan_.excluded.size() && scan_.excluded[excluded_].first == index) {
+      const FaultKind reason = scan_.excluded[excluded_++].second;
+      stars_excluded_ += exposure_.stars.size();
+      if (options_.collect_residuals) append(excluded_verdicts(exposure_, reason, info_));
+    } else if (exposure_.t < scan_.gyro_first || exposure_.t > scan_.gyro_last) {
+      // Cannot be propagated to: left out, counted and logged, as the MEKF rejects them.
+      stars_outside_ += exposure_.stars.size();
+      if (options_.collect_residuals) append(rejected_exposure_verdicts(exposure_, info_, "outside gyro record"));
+    } else {
+      exposures_.push_back(std::move(exposure_));
+    }
+    have_exposure_ = next_exposure_(exposure_);
+  }
+  void append(std::vector<StarVerdict> verdicts) {
+    for (StarVerdict& v : verdicts) left_out_.push_back(std::move(v));
+  }
+
+  const io::DatasetInfo& info_;
+  const EstimateOptions& options_;
+  RecordScan& scan_;
+  FilterInputs::GyroSource next_gyro_;
+  FilterInputs::ExposureSource next_exposure_;
+  StarExposure exposure_;
+  bool have_exposure_ = false;
+  bool gyro_done_ = false;
+  std::size_t gyro_index_ = 0, exposure_index_ = 0, repair_ = 0, excluded_ = 0;
+  std::vector<GyroSample> gyro_;
+  std::vector<StarExposure> exposures_;
+  std::vector<StarVerdict> left_out_;
+  std::size_t stars_excluded_ = 0, stars_outside_ = 0;
+};
+
+// Passes the final estimates on: rows, the residual of every star at the solution (the solver
+// reports what it left out; this recomputes the rest with the shared measurement model), the fit
+// test's statistic and the counts.
+class ChunkWriter {
+ public:
+  ChunkWriter(const io::DatasetInfo& info, const EstimateOptions& options, const EstimateSink& sink,
+              EstimateResult& result, batch::BiasModel bias_model, double bias_segment_seconds)
+      : info_(info), options_(options), sink_(sink), result_(result), bias_model_(bias_model),
+        bias_segment_seconds_(bias_segment_seconds) {}
+
+  // `chunk` holds the estimates of [previous until, until); `data` every exposure of that span
+  // (and later ones), `gyro` the samples from the previous chunk's last epoch on.
+  void write(const batch::BatchChunk& chunk, double until, WindowReader& data) {
+    epochs_ += chunk.epochs.size();
+    write_rows(chunk, data.gyro());
+    std::set<std::tuple<double, std::size_t, std::size_t>> edited;
+    std::map<std::tuple<double, std::size_t, std::size_t>, const batch::EditRecord*> edit_of;
+    for (const batch::EditRecord& e : chunk.edits) {
+      edited.insert({e.t, e.tracker, e.index});
+      edit_of[{e.t, e.tracker, e.index}] = &e;
+    }
+    std::vector<StarVerdict> log;
+    std::size_t k = 0, stars = 0;
+    for (const StarExposure& e : data.exposures()) {
+      if (e.t >= until) break;
+      stars += e.stars.size();
+      while (k + 1 < chunk.epochs.size() && chunk.epochs[k].t < e.t) ++k;
+      if (chunk.epochs.empty() || chunk.epochs[k].t != e.t) continue;
+      verdicts(e, chunk.epochs[k].q_I_B, edit_of, log);
+    }
+    result_.stars_rejected += edited.size();
+    result_.stars_used += stars - std::min(stars, edited.size());
+    if (!options_.collect_residuals) return;
+    std::vector<StarVerdict>& left_out = data.left_out();
+    const auto later = std::stable_partition(left_out.begin(), left_out.end(), [until](const StarVerdict& v) { return v.t < until; });
+    log.insert(log.end(), std::make_move_iterator(left_out.begin()), std::make_move_iterator(later));
+    left_out.erase(left_out.begin(), later);
+    std::stable_sort(log.begin(), log.end(), [](const StarVerdict& a, const StarVerdict& b) { return a.t < b.t; });
+    for (StarVerdict& v : log) {
+      if (sink_.residual) {
+        sink_.residual(v);
+      } else {
+        result_.residuals.push_back(std::move(v));
+      }
+    }
+  }
+
+  std::size_t epochs() const { return epochs_; }
+  // The earliest gyro time the next chunk's rows need: its bridge at gyro times starts at the
+  // last epoch written.
+  double gyro_needed_from(double until) const {
+    return previous_ && options_.at == OutputTimes::gyro ? std::min(previous_->t, until) : until;
+  }
+
+ private:
+  void row(const batch::BatchEpoch& e) {
+    sink_.row(make_row(e.t, e.q_I_B, e.bias_B, e.P));
+    ++result_.row_count;
+  }
+
+  void write_rows(const batch::BatchChunk& chunk, const std::vector<GyroSample>& gyro) {
+    for (std::size_t k = 0; k < chunk.epochs.size(); ++k) {
+      const batch::BatchEpoch& e = chunk.epochs[k];
+      if (options_.at == OutputTimes::exposures) {
+        row(e);
         continue;
       }
-      const StarResidual m = star_residual(r.epochs[k].q_I_B, tracker.q_B_S, obs);
+      // At gyro times: the bridge from the previous epoch (possibly of the previous chunk) to this one.
+      if (previous_) {
+        between_.clear();
+        batch::batch_at_gyro_between(info_.gyro, gyro, bias_model_, bias_segment_seconds_, *previous_, e,
+                                     previous_cross_, between_);
+        for (const batch::BatchEpoch& b : between_) row(b);
+      }
+      if (batch::is_sample_time(gyro, e.t)) row(e);
+      previous_ = e;
+      previous_cross_ = chunk.cross_next[k];
+    }
+  }
+
+  void verdicts(const StarExposure& e, const Quaternion& q_I_B,
+                const std::map<std::tuple<double, std::size_t, std::size_t>, const batch::EditRecord*>& edit_of,
+                std::vector<StarVerdict>& log) {
+    const StarTracker& tracker = info_.trackers.at(e.tracker);
+    for (std::size_t i = 0; i < e.stars.size(); ++i) {
+      StarObservation obs = e.stars[i];
+      if (!(obs.sigma > 0.0)) obs.sigma = tracker.sigma;
+      StarVerdict s;
+      s.t = e.t;
+      s.tracker = e.tracker;
+      s.index = i;
+      s.star_id = obs.star_id;
+      const auto it = edit_of.find({e.t, e.tracker, i});
+      if (it != edit_of.end() && it->second->reason == batch::EditReason::invalid) {
+        s.rejected = true;
+        s.verdict = "invalid";
+        if (options_.collect_residuals) log.push_back(std::move(s));
+        continue;
+      }
+      const StarResidual m = star_residual(q_I_B, tracker.q_B_S, obs);
       s.residual = m.y;
       s.sigma = m.sigma;
       s.nis = m.y.squaredNorm() / (m.sigma * m.sigma);
-      s.rejected = it != edited.end();
+      s.rejected = it != edit_of.end();
       s.verdict = s.rejected ? "edited" : "accepted";
-      ++result.fit.tested;
+      ++result_.fit.tested;
       if (s.rejected) {
-        ++result.fit.rejected;
+        ++result_.fit.rejected;
       } else {
-        ++result.fit.stars;
-        result.fit.chi2 += s.nis;
+        ++result_.fit.stars;
+        result_.fit.chi2 += s.nis;
       }
-      if (keep) result.residuals.push_back(std::move(s));
+      if (options_.collect_residuals) log.push_back(std::move(s));
     }
   }
-}
+
+  const io::DatasetInfo& info_;
+  const EstimateOptions& options_;
+  const EstimateSink& sink_;
+  EstimateResult& result_;
+  batch::BiasModel bias_model_;
+  double bias_segment_seconds_;
+  std::optional<batch::BatchEpoch> previous_;
+  Matrix6d previous_cross_ = Matrix6d::Zero();
+  std::vector<batch::BatchEpoch> between_;
+  std::size_t epochs_ = 0;
+};
 
 }  // namespace
 
-EstimateResult run_batch(const io::Dataset& data, const EstimateOptions& options, const ProgressFn& progress) {
+EstimateResult run_batch(const io::DatasetInfo& info, const FilterInputs& in, const EstimateOptions& options,
+                         const EstimateSink& sink, const ProgressFn& progress) {
   batch::BatchOptions o = options.batch;
-  // One window when the data fit in one (windows only pay off, and only differ, for longer data).
-  // Exposures outside the gyro record cannot be propagated to: they are left out, counted and
-  // logged (verdict "outside gyro record"), as the MEKF rejects them.
-  const double t_first = data.gyro.front().t, t_last = data.gyro.back().t;
-  const auto outside = [&](const StarExposure& e) { return e.t < t_first || e.t > t_last; };
-  std::vector<StarExposure> inside_copy;
-  std::vector<StarVerdict> outside_log;
-  std::size_t outside_stars = 0;
-  if (std::any_of(data.exposures.begin(), data.exposures.end(), outside)) {
-    for (const StarExposure& e : data.exposures) {
-      if (!outside(e)) {
-        inside_copy.push_back(e);
-        continue;
-      }
-      outside_stars += e.stars.size();
-      if (!options.collect_residuals) continue;
-      for (StarVerdict& v : rejected_exposure_verdicts(e, data.info, "outside gyro record")) {
-        outside_log.push_back(std::move(v));
-      }
-    }
-    if (inside_copy.empty()) throw std::invalid_argument("no star exposure lies inside the gyro record");
+  // rrw = 0 declares a constant bias (docs/dataset-format.md); the random-walk model and its
+  // segments need rrw > 0.
+  if (info.gyro.rrw == 0.0) {
+    o.bias_model = batch::BiasModel::constant;
+    o.bias_segment_seconds = 0.0;
   }
-  const std::span<const StarExposure> exposures =
-      inside_copy.empty() ? std::span<const StarExposure>(data.exposures) : std::span<const StarExposure>(inside_copy);
-  const double span = exposures.back().t - exposures.front().t;
-  if (!(span > o.window_seconds)) o.window_seconds = 0.0;
-  // rrw = 0 declares a constant bias (docs/dataset-format.md); the random-walk model needs rrw > 0.
-  if (data.info.gyro.rrw == 0.0) o.bias_model = batch::BiasModel::constant;
+  batch::validate_options(o);
   if (progress) {
     o.progress = [&progress](const batch::BatchProgress& p) {
       // The solve has no known length: report the iteration in the stage name.
@@ -123,37 +377,30 @@ EstimateResult run_batch(const io::Dataset& data, const EstimateOptions& options
       }
     };
   }
-  const batch::BatchResult r =
-      batch::solve_batch(data.info.gyro, data.info.trackers, data.gyro, exposures, o);
+  RecordScan scan = scan_record(info, in, options, progress);
+  batch::WindowedBatch solver(info.gyro, info.trackers, o, scan.t_first, scan.t_last);
+  const std::vector<batch::BatchWindow>& windows = solver.windows();
   EstimateResult result;
-  if (options.at == OutputTimes::exposures) {
-    result.rows.reserve(r.epochs.size());
-    for (const batch::BatchEpoch& e : r.epochs) result.rows.push_back(make_row(e.t, e.q_I_B, e.bias_B, e.P));
-  } else {
-    const std::vector<batch::BatchEpoch> at_gyro = batch::batch_at_gyro(data.info.gyro, data.gyro, r);
-    result.rows.reserve(at_gyro.size());
-    for (const batch::BatchEpoch& e : at_gyro) result.rows.push_back(make_row(e.t, e.q_I_B, e.bias_B, e.P));
+  WindowReader data(info, in, options, scan);
+  ChunkWriter writer(info, options, sink, result, o.bias_model, o.bias_segment_seconds);
+  for (std::size_t w = 0; w < windows.size(); ++w) {
+    data.read_to(windows[w].end);
+    solver.solve_next(data.gyro(), data.exposures());
+    const double until = w + 1 < windows.size() ? windows[w + 1].start : std::numeric_limits<double>::infinity();
+    if (w + 1 == windows.size()) data.read_all();
+    writer.write(solver.take_final(), until, data);
+    if (w + 1 < windows.size()) data.forget_before(until, writer.gyro_needed_from(until));
   }
-  // Counted on the data, not summed over windows (their overlaps would count stars twice).
-  std::set<std::tuple<double, std::size_t, std::size_t>> edited;
-  for (const batch::EditRecord& e : r.edits) edited.insert({e.t, e.tracker, e.index});
-  std::size_t total = 0;
-  for (const StarExposure& e : exposures) total += e.stars.size();
-  result.stars_rejected = edited.size() + outside_stars;
-  result.stars_used = total - std::min(total, edited.size());
-  collect_residuals(data.info, exposures, r, result, options.collect_residuals);
-  if (!outside_log.empty()) {
-    result.residuals.insert(result.residuals.end(), std::make_move_iterator(outside_log.begin()),
-                            std::make_move_iterator(outside_log.end()));
-    std::stable_sort(result.residuals.begin(), result.residuals.end(),
-                     [](const StarVerdict& a, const StarVerdict& b) { return a.t < b.t; });
-  }
+  if (writer.epochs() == 0) throw std::invalid_argument("the batch produced no estimate");
+  const batch::BatchResult r = solver.summary();
+  result.stars_rejected += data.stars_outside();
   result.distrust = assess_fit(result.fit);
   if (!r.converged) result.distrust.insert(result.distrust.begin(), "the batch solve did not converge: " + r.termination);
   result.solver_summary = fmt::format(
-      "{} epochs, {} stars used, {} edited; {} LM iterations in {} passes, {} window{}, star RMS {:.3f}{}", r.epochs.size(),
-      result.stars_used, result.stars_rejected, r.iterations, r.passes, r.windows, r.windows == 1 ? "" : "s", r.star_rms,
-      r.converged ? "" : fmt::format(" (NOT CONVERGED: {})", r.termination));
+      "{} epochs, {} stars used, {} edited; {} LM iterations in {} passes, {} window{}, star RMS {:.3f}{}",
+      writer.epochs(), result.stars_used, result.stars_rejected, r.iterations, r.passes, r.windows,
+      r.windows == 1 ? "" : "s", r.star_rms, r.converged ? "" : fmt::format(" (NOT CONVERGED: {})", r.termination));
+  report_faults(result, std::move(scan.faults), data.stars_excluded());
   return result;
 }
 

@@ -3,29 +3,46 @@
 
 #include <hamilton/app/pipeline.hpp>
 
+#include <cstddef>
+#include <functional>
+#include <string>
+#include <vector>
+
 namespace hamilton::app {
 
 /// One output row from an estimate and its covariance of [δθ; δb] (body frame; rad, rad/s): the
 /// 1σ of each and the attitude off-diagonal covariances. The same for every method.
 io::EstimateRow make_row(double t, const Quaternion& q_I_B, const Eigen::Vector3d& bias_B, const Matrix6d& P);
 
-/// A dataset after the fault monitor (docs/faults.md): the gyro samples (spikes repaired) and the
-/// exposures it let through, the faults, and the stars of the excluded exposures (as residual-log
-/// verdicts "fault: KIND", when options.collect_residuals).
-struct ScreenedDataset {
-  io::Dataset data;
-  std::vector<FaultEvent> faults;
-  std::vector<StarVerdict> excluded;
-  std::size_t stars_excluded = 0;
+/// The inputs of one run: the gyro record and the star exposures, each in file order, each of
+/// which can be read more than once (the smoother reads the gyro a second time for its rows at
+/// gyro times; the batch reads both twice: to find the record's extent and its faults, then
+/// window by window).
+struct FilterInputs {
+  using GyroSource = std::function<bool(GyroSample&)>;
+  using ExposureSource = std::function<bool(StarExposure&)>;
+  std::function<GyroSource()> open_gyro;
+  std::function<ExposureSource()> open_exposures;
+  std::size_t gyro_count = 0;  // for the progress fraction; 0 = unknown
 };
-ScreenedDataset screen_dataset(const io::Dataset& data, const EstimateOptions& options, const ProgressFn& progress);
+
+/// The fault monitor's settings for a dataset: options.faults with the dataset's sensors.
+FaultMonitorParameters monitor_parameters(const io::DatasetInfo& info, const EstimateOptions& options);
 
 /// The residual-log entries of an exposure left out as a whole (by the fault monitor, or outside
 /// the gyro record): every star rejected with `verdict`, σ its own or its tracker's.
 std::vector<StarVerdict> rejected_exposure_verdicts(const StarExposure& exposure, const io::DatasetInfo& info,
                                                    const std::string& verdict);
+/// The same for an exposure the fault monitor excluded: verdict "fault: KIND".
+std::vector<StarVerdict> excluded_verdicts(const StarExposure& exposure, FaultKind reason, const io::DatasetInfo& info);
 
-/// The batch method (pipeline_batch.cpp, the only unit of the program that uses the batch solver).
-EstimateResult run_batch(const io::Dataset& data, const EstimateOptions& options, const ProgressFn& progress);
+/// The faults into the result: stars_rejected, the summary, and the distrust when a fault made
+/// part of the record untrustworthy.
+void report_faults(EstimateResult& result, std::vector<FaultEvent> faults, std::size_t stars_excluded);
+
+/// The batch method (pipeline_batch.cpp, the only unit of the program that uses the batch solver),
+/// window by window from `in` to `sink` (docs/estimators.md, "Memory").
+EstimateResult run_batch(const io::DatasetInfo& info, const FilterInputs& in, const EstimateOptions& options,
+                         const EstimateSink& sink, const ProgressFn& progress);
 
 }  // namespace hamilton::app

@@ -14,9 +14,11 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <iterator>
 #include <optional>
 #include <sstream>
 #include <string>
+#include <utility>
 
 namespace hamilton::batch {
 namespace {
@@ -61,8 +63,7 @@ void validate_options_impl(const BatchOptions& o) {
   if (!finite_positive(o.default_bias_sigma)) fail("default_bias_sigma must be finite and > 0");
 }
 
-void validate(const GyroModel& gyro, std::span<const StarTracker> trackers, std::span<const GyroSample> samples,
-              std::span<const StarExposure> exposures, const BatchOptions& o) {
+void validate_models(const GyroModel& gyro, std::span<const StarTracker> trackers, const BatchOptions& o) {
   validate_options_impl(o);
   if (gyro.bias_sigma && !finite_positive(*gyro.bias_sigma)) fail("gyro.bias_sigma must be finite and > 0");
   if (!finite_positive(gyro.arw)) fail("the gyro angle random walk (arw) must be finite and > 0");
@@ -76,9 +77,11 @@ void validate(const GyroModel& gyro, std::span<const StarTracker> trackers, std:
       fail("tracker " + std::to_string(j) + ": sigma must be finite and >= 0");
     }
   }
-  if (exposures.empty()) fail("no star exposures");
+}
+
+// Returns the number of stars.
+std::size_t validate_exposures(std::span<const StarTracker> trackers, std::span<const StarExposure> exposures) {
   std::size_t stars = 0;
-  double t_min = exposures.front().t, t_max = t_min;
   for (const StarExposure& e : exposures) {
     if (!std::isfinite(e.t)) fail("an exposure time is not finite");
     if (e.tracker >= trackers.size()) {
@@ -86,10 +89,11 @@ void validate(const GyroModel& gyro, std::span<const StarTracker> trackers, std:
            std::to_string(trackers.size()) + " trackers are given");
     }
     stars += e.stars.size();
-    t_min = std::min(t_min, e.t);
-    t_max = std::max(t_max, e.t);
   }
-  if (stars == 0) fail("the exposures contain no stars");
+  return stars;
+}
+
+void validate_samples(std::span<const GyroSample> samples, double t_min, double t_max) {
   if (samples.size() < 2) fail("need at least two gyro samples");
   for (std::size_t i = 0; i < samples.size(); ++i) {
     if (!std::isfinite(samples[i].t) || !samples[i].omega_G.allFinite()) fail("a gyro sample is not finite");
@@ -165,99 +169,6 @@ std::span<const GyroSample> sample_range(std::span<const GyroSample> samples, do
 }
 
 
-
-struct WindowOut {
-  BatchResult r;
-  std::vector<double> t;  // the window's epoch times
-};
-
-// Joins. Every window's estimate at t is weighted by the distance from t to the nearest edge of
-// that window (an edge at an end of the data does not count: there no other window can do better),
-//   u_w(t) = min(t − s_w, e_w − t) ≥ 0,
-// and the estimates of the windows that contain t are averaged with the normalized weights, in the
-// tangent space of the heaviest one: q = q_ref ⊞ Σ ŵ_w (q_w ⊟ q_ref), b = Σ ŵ_w b_w, P = Σ ŵ_w P_w.
-// Each weight falls continuously to zero at its window's edge, so the merged estimate is continuous
-// in t whatever the windows disagree on (no jump at a join), and each window counts most where it
-// has data on both sides (far from its edges, where it is closest to the single-window solution).
-// Edits are taken from the window that weighs most at the edit's time.
-void merge_windows(const std::vector<std::pair<double, double>>& windows, std::vector<WindowOut>& outs,
-                   BatchResult& result) {
-  const double data_start = windows.front().first, data_end = windows.back().second;
-  auto weight = [&](std::size_t w, double t) {
-    const double left = windows[w].first <= data_start ? HUGE_VAL : t - windows[w].first;
-    const double right = windows[w].second >= data_end ? HUGE_VAL : windows[w].second - t;
-    const double u = std::min(left, right);
-    return std::isinf(u) ? 1e300 : std::max(u, 0.0);
-  };
-  auto local = [&](std::size_t w, double t) -> std::optional<std::size_t> {
-    const std::vector<double>& tw = outs[w].t;
-    const auto it = std::lower_bound(tw.begin(), tw.end(), t);
-    if (it == tw.end() || *it != t) return std::nullopt;
-    return static_cast<std::size_t>(it - tw.begin());
-  };
-  std::vector<double> T;  // all epoch times
-  for (const WindowOut& o : outs) T.insert(T.end(), o.t.begin(), o.t.end());
-  std::sort(T.begin(), T.end());
-  T.erase(std::unique(T.begin(), T.end()), T.end());
-  result.epochs.reserve(T.size());
-  result.cross.reserve(T.size() - 1);
-  std::size_t first = 0;  // first window that may contain the current epoch
-  for (std::size_t k = 0; k < T.size(); ++k) {
-    const double t = T[k];
-    while (windows[first].second < t) ++first;
-    struct Part {
-      std::size_t w, i;
-      double u;
-    };
-    std::vector<Part> parts;
-    for (std::size_t w = first; w < windows.size() && windows[w].first <= t; ++w) {
-      if (const auto i = local(w, t)) parts.push_back({w, *i, weight(w, t)});
-    }
-    const auto heaviest = std::max_element(parts.begin(), parts.end(), [](const Part& a, const Part& b) { return a.u < b.u; });
-    double total = 0.0;
-    for (const Part& part : parts) total += part.u;
-    BatchEpoch e = outs[heaviest->w].r.epochs[heaviest->i];
-    const Quaternion q_ref = e.q_I_B;
-    if (parts.size() > 1 && total > 0.0) {
-      Eigen::Vector3d dtheta = Eigen::Vector3d::Zero();
-      e.bias_B.setZero();
-      e.P.setZero();
-      for (const Part& part : parts) {
-        const double a = part.u / total;
-        const BatchEpoch& f = outs[part.w].r.epochs[part.i];
-        dtheta += a * boxminus(f.q_I_B, q_ref);
-        e.bias_B += a * f.bias_B;
-        e.P += a * f.P;
-      }
-      e.q_I_B = canonical(boxplus(q_ref, dtheta));
-    }
-    result.epochs.push_back(e);
-    if (k + 1 == T.size()) break;
-    // Cross-covariance to the next epoch: from the windows that hold both, weighted the same way.
-    Matrix6d cross = Matrix6d::Zero();
-    double cross_total = 0.0;
-    for (const Part& part : parts) {
-      if (!local(part.w, T[k + 1])) continue;
-      const double a = std::max(part.u, 1e-300);
-      cross += a * outs[part.w].r.cross[part.i];
-      cross_total += a;
-    }
-    if (cross_total > 0.0) cross /= cross_total;
-    result.cross.push_back(cross);
-  }
-  for (std::size_t v = 0; v < outs.size(); ++v) {
-    for (EditRecord& ed : outs[v].r.edits) {
-      bool best = true;
-      for (std::size_t w = 0; w < outs.size(); ++w) {
-        if (w != v && windows[w].first <= ed.t && ed.t <= windows[w].second &&
-            (weight(w, ed.t) > weight(v, ed.t) || (weight(w, ed.t) == weight(v, ed.t) && w < v))) {
-          best = false;
-        }
-      }
-      if (best) result.edits.push_back(std::move(ed));
-    }
-  }
-}
 
 }  // namespace
 
@@ -369,75 +280,188 @@ InitialGuess initialize(const GyroModel& gyro, std::span<const StarTracker> trac
 
 void validate_options(const BatchOptions& options) { validate_options_impl(options); }
 
-BatchResult solve_batch(const GyroModel& gyro, std::span<const StarTracker> trackers,
-                        std::span<const GyroSample> samples, std::span<const StarExposure> exposures,
-                        const BatchOptions& options) {
-  const auto t_start = Clock::now();
-  validate(gyro, trackers, samples, exposures, options);
-  const double bias_sigma = gyro.bias_sigma ? *gyro.bias_sigma : options.default_bias_sigma;
-
-  std::vector<const StarExposure*> sorted;
-  sorted.reserve(exposures.size());
-  for (const StarExposure& e : exposures) sorted.push_back(&e);
-  std::stable_sort(sorted.begin(), sorted.end(), [](const auto* a, const auto* b) { return a->t < b->t; });
-
-  BatchResult result;
-  result.bias_model = options.bias_model;
-  result.bias_segment_seconds = options.bias_segment_seconds;
-  // Unusable stars are reported once, up front.
-  for (const StarExposure* e : sorted) {
-    for (std::size_t i = 0; i < e->stars.size(); ++i) {
-      StarObservation s = e->stars[i];
-      if (s.sigma == 0.0) s.sigma = trackers[e->tracker].sigma;
-      if (usable(s)) continue;
-      EditRecord r;
-      r.t = e->t;
-      r.tracker = e->tracker;
-      r.index = i;
-      r.star_id = s.star_id;
-      r.reason = EditReason::invalid;
-      result.edits.push_back(std::move(r));
-    }
+std::vector<BatchWindow> batch_windows(double t_first, double t_last, const BatchOptions& options) {
+  validate_options_impl(options);
+  if (!(std::isfinite(t_first) && std::isfinite(t_last) && t_first <= t_last)) {
+    fail("the exposure span must be finite and not decreasing");
   }
-
-  // Windows [s_w, e_w] over the exposure times.
-  const double t_first = sorted.front()->t, t_last = sorted.back()->t;
-  std::vector<std::pair<double, double>> windows;
+  std::vector<BatchWindow> windows;
   if (options.window_seconds == 0.0 || t_last - t_first <= options.window_seconds) {
-    windows.emplace_back(t_first, t_last);
-  } else {
-    // n windows of the full length, evenly spaced so that the last one ends at the data: every
-    // overlap is then at least window_overlap_seconds, and no window is short (a short window
-    // would estimate the bias poorly at the join).
-    const double W = options.window_seconds, O = options.window_overlap_seconds;
-    const double n = std::ceil((t_last - t_first - O) / (W - O));
-    const std::size_t count = static_cast<std::size_t>(std::max(2.0, n));
-    const double step = (t_last - t_first - W) / static_cast<double>(count - 1);
-    for (std::size_t w = 0; w < count; ++w) {
-      const double s = t_first + static_cast<double>(w) * step;
-      windows.emplace_back(s, w + 1 == count ? t_last : s + W);
-    }
+    windows.push_back({t_first, t_last});
+    return windows;
   }
-  // A data gap longer than a window leaves windows without exposures: drop them.
-  std::erase_if(windows, [&](const std::pair<double, double>& win) {
-    const auto lo = std::lower_bound(sorted.begin(), sorted.end(), win.first,
-                                     [](const auto* e, double t) { return e->t < t; });
-    return lo == sorted.end() || (*lo)->t > win.second;
-  });
-  result.windows = windows.size();
+  const double W = options.window_seconds, O = options.window_overlap_seconds;
+  const double n = std::ceil((t_last - t_first - O) / (W - O));
+  const std::size_t count = static_cast<std::size_t>(std::max(2.0, n));
+  const double step = (t_last - t_first - W) / static_cast<double>(count - 1);
+  for (std::size_t w = 0; w < count; ++w) {
+    const double start = t_first + static_cast<double>(w) * step;
+    windows.push_back({start, w + 1 == count ? t_last : start + W});
+  }
+  return windows;
+}
 
-  std::vector<WindowOut> outs(windows.size());
+struct WindowedBatch::Impl {
+  // One solved window that may still contribute to estimates not yet final.
+  struct Solved {
+    std::size_t w = 0;
+    BatchResult r;
+    std::vector<double> t;  // the window's epoch times
+  };
+
+  GyroModel gyro;
+  std::vector<StarTracker> trackers;
+  BatchOptions options;
+  double bias_sigma = 0.0;
+  double t_first = 0.0;
+  std::vector<BatchWindow> windows;
+  std::size_t next = 0;
+  std::vector<Solved> retained;     // in window order
+  double final_until = -HUGE_VAL;   // the estimates before this time have been made final
+  BatchChunk pending;
+  BatchResult stats;
   double rms_sum = 0.0;
   std::size_t used_total = 0;
-  for (std::size_t w = 0; w < windows.size(); ++w) {
-    const auto [ws, we] = windows[w];
-    const auto lo = std::lower_bound(sorted.begin(), sorted.end(), ws, [](const auto* e, double t) { return e->t < t; });
-    const auto hi = std::upper_bound(sorted.begin(), sorted.end(), we, [](double t, const auto* e) { return t < e->t; });
-    const std::span<const StarExposure* const> part(&*lo, static_cast<std::size_t>(hi - lo));
+  Clock::time_point started = Clock::now();
+
+  // Joins. Every window's estimate at t is weighted by the distance from t to the nearest edge of
+  // that window (an edge at an end of the data does not count: there no other window can do
+  // better), u_w(t) = min(t − s_w, e_w − t) ≥ 0, and the estimates of the windows that contain t are
+  // averaged with the normalized weights, in the tangent space of the heaviest one:
+  // q = q_ref ⊞ Σ ŵ_w (q_w ⊟ q_ref), b = Σ ŵ_w b_w, P = Σ ŵ_w P_w. Each weight falls continuously to
+  // zero at its window's edge, so the merged estimate is continuous in t whatever the windows
+  // disagree on (no jump at a join), and each window counts most where it has data on both sides.
+  double weight(std::size_t w, double t) const {
+    const double left = windows[w].start <= windows.front().start ? HUGE_VAL : t - windows[w].start;
+    const double right = windows[w].end >= windows.back().end ? HUGE_VAL : windows[w].end - t;
+    const double u = std::min(left, right);
+    return std::isinf(u) ? 1e300 : std::max(u, 0.0);
+  }
+  bool contains(std::size_t w, double t) const { return windows[w].start <= t && t <= windows[w].end; }
+  static std::optional<std::size_t> local(const Solved& s, double t) {
+    const auto it = std::lower_bound(s.t.begin(), s.t.end(), t);
+    if (it == s.t.end() || *it != t) return std::nullopt;
+    return static_cast<std::size_t>(it - s.t.begin());
+  }
+
+  // Makes final the estimates in [final_until, until): no window after those solved starts before
+  // `until`, so every window that holds such a time has been solved (and is retained).
+  void finalize(double until) {
+    std::vector<double> T;
+    for (const Solved& s : retained) {
+      for (double t : s.t) {
+        if (t >= final_until && t < until) T.push_back(t);
+      }
+    }
+    std::sort(T.begin(), T.end());
+    T.erase(std::unique(T.begin(), T.end()), T.end());
+    struct Part {
+      const Solved* s;
+      std::size_t i;
+      double u;
+    };
+    std::vector<Part> parts;
+    for (const double t : T) {
+      parts.clear();
+      for (const Solved& s : retained) {
+        if (!contains(s.w, t)) continue;
+        if (const auto i = local(s, t)) parts.push_back({&s, *i, weight(s.w, t)});
+      }
+      const auto heaviest =
+          std::max_element(parts.begin(), parts.end(), [](const Part& a, const Part& b) { return a.u < b.u; });
+      double total = 0.0;
+      for (const Part& part : parts) total += part.u;
+      BatchEpoch e = heaviest->s->r.epochs[heaviest->i];
+      const Quaternion q_ref = e.q_I_B;
+      if (parts.size() > 1 && total > 0.0) {
+        Eigen::Vector3d dtheta = Eigen::Vector3d::Zero();
+        e.bias_B.setZero();
+        e.P.setZero();
+        for (const Part& part : parts) {
+          const double a = part.u / total;
+          const BatchEpoch& f = part.s->r.epochs[part.i];
+          dtheta += a * boxminus(f.q_I_B, q_ref);
+          e.bias_B += a * f.bias_B;
+          e.P += a * f.P;
+        }
+        e.q_I_B = canonical(boxplus(q_ref, dtheta));
+      }
+      pending.epochs.push_back(e);
+      // The next epoch of all the data is the first later one of a retained window: a later window
+      // starts at or after `until`, and an epoch of it before that one would lie in the retained
+      // window too. Its cross-covariance comes from the windows that hold both, weighted as above.
+      double next_t = HUGE_VAL;
+      for (const Solved& s : retained) {
+        const auto it = std::upper_bound(s.t.begin(), s.t.end(), t);
+        if (it != s.t.end()) next_t = std::min(next_t, *it);
+      }
+      Matrix6d cross = Matrix6d::Zero();
+      double cross_total = 0.0;
+      for (const Part& part : parts) {
+        if (std::isinf(next_t) || !local(*part.s, next_t)) continue;
+        const double a = std::max(part.u, 1e-300);
+        cross += a * part.s->r.cross[part.i];
+        cross_total += a;
+      }
+      if (cross_total > 0.0) cross /= cross_total;
+      pending.cross_next.push_back(cross);
+    }
+    // Edits are taken from the window that weighs most at the edit's time.
+    for (const Solved& s : retained) {
+      for (const EditRecord& ed : s.r.edits) {
+        if (!(ed.t >= final_until && ed.t < until)) continue;
+        bool best = true;
+        for (const Solved& v : retained) {
+          if (v.w != s.w && contains(v.w, ed.t) &&
+              (weight(v.w, ed.t) > weight(s.w, ed.t) || (weight(v.w, ed.t) == weight(s.w, ed.t) && v.w < s.w))) {
+            best = false;
+          }
+        }
+        if (best) pending.edits.push_back(ed);
+      }
+    }
+    std::stable_sort(pending.edits.begin(), pending.edits.end(),
+                     [](const EditRecord& a, const EditRecord& b) { return a.t < b.t; });
+    final_until = until;
+    std::erase_if(retained, [&](const Solved& s) { return windows[s.w].end < until; });
+  }
+
+  void solve(std::span<const GyroSample> samples, std::span<const StarExposure* const> given) {
+    if (next >= windows.size()) fail("solve_next: every window has been solved");
+    const std::size_t w = next++;
+    const BatchWindow win = windows[w];
+    const double until = w + 1 < windows.size() ? windows[w + 1].start : HUGE_VAL;
+    std::vector<const StarExposure*> part;
+    for (const StarExposure* e : given) {
+      if (e->t >= win.start && e->t <= win.end) part.push_back(e);
+    }
+    std::stable_sort(part.begin(), part.end(), [](const auto* a, const auto* b) { return a->t < b->t; });
+    if (!part.empty()) solve_window_data(w, samples, part, until);
+    finalize(until);
+  }
+
+  void solve_window_data(std::size_t w, std::span<const GyroSample> samples, const std::vector<const StarExposure*>& part,
+                         double until) {
+    validate_samples(samples, part.front()->t, part.back()->t);
+    // Unusable stars are reported once, by the window that makes their time final.
+    for (const StarExposure* e : part) {
+      if (!(e->t >= final_until && e->t < until)) continue;
+      for (std::size_t i = 0; i < e->stars.size(); ++i) {
+        StarObservation s = e->stars[i];
+        if (s.sigma == 0.0) s.sigma = trackers[e->tracker].sigma;
+        if (usable(s)) continue;
+        EditRecord r;
+        r.t = e->t;
+        r.tracker = e->tracker;
+        r.index = i;
+        r.star_id = s.star_id;
+        r.reason = EditReason::invalid;
+        pending.edits.push_back(std::move(r));
+      }
+    }
     detail::PreparedData data = prepare(part, trackers);
     assign_bias_blocks(data, options, t_first);
     const std::span<const GyroSample> range = sample_range(samples, data.t.front(), data.t.back());
-
     if (options.progress) {
       BatchProgress p;
       p.stage = BatchProgress::Stage::initialization;
@@ -448,47 +472,132 @@ BatchResult solve_batch(const GyroModel& gyro, std::span<const StarTracker> trac
     const auto ti = Clock::now();
     const AttitudePrior* prior = w == 0 && options.initial_attitude ? &*options.initial_attitude : nullptr;
     detail::InitialGuess guess = detail::initialize(gyro, trackers, range, part, data, options, bias_sigma, prior);
-    result.timings.initialization += std::chrono::duration<double>(Clock::now() - ti).count();
+    stats.timings.initialization += std::chrono::duration<double>(Clock::now() - ti).count();
 
-    WindowOut& o = outs[w];
-    o.r.bias_model = options.bias_model;
-    o.r.bias_segment_seconds = options.bias_segment_seconds;
-    detail::solve_window(gyro, range, data, std::move(guess), options, bias_sigma, w, windows.size(), o.r);
-    o.t = data.t;
-    result.iterations += o.r.iterations;
-    result.passes += o.r.passes;
-    result.repreintegrations += o.r.repreintegrations;
-    result.final_cost += o.r.final_cost;
-    result.stars_used += o.r.stars_used;
-    rms_sum += o.r.star_rms * o.r.star_rms * static_cast<double>(o.r.stars_used);
-    used_total += o.r.stars_used;
-    if (!o.r.converged) {
-      result.converged = false;
-      result.termination = o.r.termination;
-    } else if (result.converged) {
-      result.termination = o.r.termination;
+    Solved solved;
+    solved.w = w;
+    solved.r.bias_model = options.bias_model;
+    solved.r.bias_segment_seconds = options.bias_segment_seconds;
+    detail::solve_window(gyro, range, data, std::move(guess), options, bias_sigma, w, windows.size(), solved.r);
+    solved.t = std::move(data.t);
+    const BatchResult& o = solved.r;
+    ++stats.windows;
+    stats.iterations += o.iterations;
+    stats.passes += o.passes;
+    stats.repreintegrations += o.repreintegrations;
+    stats.final_cost += o.final_cost;
+    stats.stars_used += o.stars_used;
+    rms_sum += o.star_rms * o.star_rms * static_cast<double>(o.stars_used);
+    used_total += o.stars_used;
+    if (!o.converged) {
+      stats.converged = false;
+      stats.termination = o.termination;
+    } else if (stats.converged) {
+      stats.termination = o.termination;
     }
-    result.timings.assembly += o.r.timings.assembly;
-    result.timings.solve += o.r.timings.solve;
-    result.timings.covariance += o.r.timings.covariance;
+    stats.timings.assembly += o.timings.assembly;
+    stats.timings.solve += o.timings.solve;
+    stats.timings.covariance += o.timings.covariance;
+    retained.push_back(std::move(solved));
   }
-  result.star_rms = used_total > 0 ? std::sqrt(rms_sum / static_cast<double>(used_total)) : 0.0;
+};
 
-  if (outs.size() == 1) {
-    result.epochs = std::move(outs[0].r.epochs);
-    result.cross = std::move(outs[0].r.cross);
-    for (EditRecord& e : outs[0].r.edits) result.edits.push_back(std::move(e));
-  } else {
-    merge_windows(windows, outs, result);
+WindowedBatch::WindowedBatch(const GyroModel& gyro, std::span<const StarTracker> trackers, const BatchOptions& options,
+                             double t_first, double t_last)
+    : impl_(std::make_unique<Impl>()) {
+  validate_models(gyro, trackers, options);
+  Impl& m = *impl_;
+  m.windows = batch_windows(t_first, t_last, options);
+  m.gyro = gyro;
+  m.trackers.assign(trackers.begin(), trackers.end());
+  m.options = options;
+  m.bias_sigma = gyro.bias_sigma ? *gyro.bias_sigma : options.default_bias_sigma;
+  m.t_first = t_first;
+  m.stats.bias_model = options.bias_model;
+  m.stats.bias_segment_seconds = options.bias_segment_seconds;
+  m.stats.windows = 0;
+}
+
+WindowedBatch::~WindowedBatch() = default;
+
+const std::vector<BatchWindow>& WindowedBatch::windows() const { return impl_->windows; }
+std::size_t WindowedBatch::next_window() const { return impl_->next; }
+
+void WindowedBatch::solve_next(std::span<const GyroSample> samples, std::span<const StarExposure> exposures) {
+  validate_exposures(impl_->trackers, exposures);
+  std::vector<const StarExposure*> given;
+  given.reserve(exposures.size());
+  for (const StarExposure& e : exposures) given.push_back(&e);
+  impl_->solve(samples, given);
+}
+
+BatchChunk WindowedBatch::take_final() { return std::exchange(impl_->pending, BatchChunk{}); }
+
+BatchResult WindowedBatch::summary() const {
+  const Impl& m = *impl_;
+  BatchResult r;
+  r.bias_model = m.stats.bias_model;
+  r.bias_segment_seconds = m.stats.bias_segment_seconds;
+  r.iterations = m.stats.iterations;
+  r.passes = m.stats.passes;
+  r.repreintegrations = m.stats.repreintegrations;
+  r.final_cost = m.stats.final_cost;
+  r.stars_used = m.stats.stars_used;
+  r.star_rms = m.used_total > 0 ? std::sqrt(m.rms_sum / static_cast<double>(m.used_total)) : 0.0;
+  r.windows = m.stats.windows;
+  r.converged = m.stats.converged;
+  r.termination = m.stats.termination;
+  r.timings = m.stats.timings;
+  r.timings.total = std::chrono::duration<double>(Clock::now() - m.started).count();
+  return r;
+}
+
+BatchResult solve_batch(const GyroModel& gyro, std::span<const StarTracker> trackers,
+                        std::span<const GyroSample> samples, std::span<const StarExposure> exposures,
+                        const BatchOptions& options) {
+  validate_models(gyro, trackers, options);
+  if (exposures.empty()) fail("no star exposures");
+  if (validate_exposures(trackers, exposures) == 0) fail("the exposures contain no stars");
+  std::vector<const StarExposure*> sorted;
+  sorted.reserve(exposures.size());
+  for (const StarExposure& e : exposures) sorted.push_back(&e);
+  std::stable_sort(sorted.begin(), sorted.end(), [](const auto* a, const auto* b) { return a->t < b->t; });
+  validate_samples(samples, sorted.front()->t, sorted.back()->t);
+
+  WindowedBatch solver(gyro, trackers, options, sorted.front()->t, sorted.back()->t);
+  BatchResult result;
+  const auto take = [&] {
+    BatchChunk c = solver.take_final();
+    result.epochs.insert(result.epochs.end(), c.epochs.begin(), c.epochs.end());
+    result.cross.insert(result.cross.end(), c.cross_next.begin(), c.cross_next.end());
+    result.edits.insert(result.edits.end(), std::make_move_iterator(c.edits.begin()),
+                        std::make_move_iterator(c.edits.end()));
+  };
+  for (const BatchWindow& win : solver.windows()) {
+    const auto lo = std::lower_bound(sorted.begin(), sorted.end(), win.start,
+                                     [](const auto* e, double t) { return e->t < t; });
+    const auto hi = std::upper_bound(sorted.begin(), sorted.end(), win.end,
+                                     [](double t, const auto* e) { return t < e->t; });
+    const std::span<const StarExposure* const> part(sorted.data() + (lo - sorted.begin()),
+                                                    static_cast<std::size_t>(hi - lo));
+    const std::span<const GyroSample> range =
+        part.empty() ? std::span<const GyroSample>() : sample_range(samples, part.front()->t, part.back()->t);
+    solver.impl_->solve(range, part);
+    take();
   }
-  std::stable_sort(result.edits.begin(), result.edits.end(),
-                   [](const EditRecord& a, const EditRecord& b) { return a.t < b.t; });
-  result.timings.total = std::chrono::duration<double>(Clock::now() - t_start).count();
+  std::vector<BatchEpoch> epochs = std::move(result.epochs);
+  std::vector<Matrix6d> cross = std::move(result.cross);
+  std::vector<EditRecord> edits = std::move(result.edits);
+  result = solver.summary();
+  result.epochs = std::move(epochs);
+  result.cross = std::move(cross);
+  if (!result.cross.empty()) result.cross.pop_back();
+  result.edits = std::move(edits);
   if (options.progress) {
     BatchProgress p;
     p.stage = BatchProgress::Stage::done;
-    p.window = windows.size() - 1;
-    p.windows = windows.size();
+    p.window = solver.windows().size() - 1;
+    p.windows = solver.windows().size();
     p.cost = result.final_cost;
     options.progress(p);
   }
@@ -515,90 +624,97 @@ Matrix6d psd_pseudo_inverse(const Matrix6d& S) {
 
 }  // namespace
 
-std::vector<BatchEpoch> batch_at_gyro(const GyroModel& gyro, std::span<const GyroSample> samples,
-                                      const BatchResult& result) {
-  const std::vector<BatchEpoch>& ep = result.epochs;
-  if (ep.empty()) throw BatchError("batch_at_gyro: the result has no epochs");
-  if (result.cross.size() + 1 != ep.size()) throw BatchError("batch_at_gyro: result.cross must have N - 1 entries");
-  // Piecewise-constant bias: the bias over interval k is epoch k's block (see the header).
-  const bool piecewise = result.bias_model == BiasModel::constant || result.bias_segment_seconds > 0.0;
+bool is_sample_time(std::span<const GyroSample> samples, double t) {
+  const auto it =
+      std::lower_bound(samples.begin(), samples.end(), t, [](const GyroSample& g, double x) { return g.t < x; });
+  return it != samples.end() && it->t == t;
+}
+
+void batch_at_gyro_between(const GyroModel& gyro, std::span<const GyroSample> samples, BiasModel bias_model,
+                           double bias_segment_seconds, const BatchEpoch& a, const BatchEpoch& b,
+                           const Matrix6d& cross, std::vector<BatchEpoch>& out) {
+  // Piecewise-constant bias: the bias over the interval is epoch a's block (see the header).
+  const bool piecewise = bias_model == BiasModel::constant || bias_segment_seconds > 0.0;
   const double rrw = piecewise ? 0.0 : gyro.rrw;
-  std::vector<BatchEpoch> out;
-  auto at_sample = [&](double t) {
-    const auto it = std::lower_bound(samples.begin(), samples.end(), t,
-                                     [](const GyroSample& g, double x) { return g.t < x; });
-    return it != samples.end() && it->t == t;
-  };
   struct Step {
     double t_end;
     Matrix6d Phi, Q;
     Quaternion q_nominal;  // at t_end
     bool sample;           // t_end is a sample time stamp
   };
-  std::vector<Step> steps;
-  for (std::size_t k = 0; k + 1 < ep.size(); ++k) {
-    if (at_sample(ep[k].t)) out.push_back(ep[k]);
-    const double ta = ep[k].t, tb = ep[k + 1].t;
-    const auto first = std::upper_bound(samples.begin(), samples.end(), ta,
-                                        [](double t, const GyroSample& s) { return t < s.t; });
-    const auto last = std::lower_bound(samples.begin(), samples.end(), tb,
-                                       [](const GyroSample& s, double t) { return s.t < t; });
-    if (first == samples.begin() || last == samples.end()) {
-      throw BatchError("batch_at_gyro: the gyro samples do not cover the epochs");
-    }
-    steps.clear();
-    Quaternion q = ep[k].q_I_B;
-    for (auto it = first; it <= last; ++it) {
-      const double start = std::max(std::prev(it)->t, ta);
-      const double end = std::min(it->t, tb);
-      const Eigen::Vector3d omega_hat = rotate(gyro.q_B_G, it->omega_G) - ep[k].bias_B;
-      const ErrorTransition tr = gyro_error_transition(omega_hat, end - start, gyro.arw, rrw);
-      q = (q * Exp(Eigen::Vector3d(omega_hat * (end - start)))).normalized();
-      steps.push_back(Step{end, tr.Phi, tr.Q, q, it->t < tb});
-    }
-    const std::size_t M = steps.size();
-    // Backward products from each boundary to t_{k+1}: Φ₂, Q₂.
-    std::vector<Matrix6d> Phi2(M + 1), Q2(M + 1);
-    Phi2[M].setIdentity();
-    Q2[M].setZero();
-    for (std::size_t j = M; j-- > 0;) {
-      Phi2[j] = Phi2[j + 1] * steps[j].Phi;
-      Q2[j] = Phi2[j + 1] * steps[j].Q * Phi2[j + 1].transpose() + Q2[j + 1];
-    }
-    Vector6d dvec;
-    dvec.head<3>() = boxminus(ep[k + 1].q_I_B, steps.back().q_nominal);
-    Eigen::Matrix<double, 12, 12> joint;
-    joint << ep[k].P, result.cross[k], result.cross[k].transpose(), ep[k + 1].P;
-    if (piecewise) {
-      // The bridge ends at (δθ_{k+1}, δb of epoch k): replace the end's bias rows and columns by
-      // the start's (for one block per segment the two are the same variable inside a segment).
-      joint.block<12, 3>(0, 9) = joint.block<12, 3>(0, 3);
-      joint.block<3, 12>(9, 0) = joint.block<3, 12>(3, 0);
-      dvec.tail<3>().setZero();
-    } else {
-      dvec.tail<3>() = ep[k + 1].bias_B - ep[k].bias_B;
-    }
-    Matrix6d F = Matrix6d::Identity(), QF = Matrix6d::Zero();
-    for (std::size_t j = 0; j + 1 < M; ++j) {  // boundaries 1 … M−1 (interior)
-      F = steps[j].Phi * F;
-      QF = steps[j].Phi * QF * steps[j].Phi.transpose() + steps[j].Q;
-      if (!steps[j].sample) continue;
-      const Matrix6d& P2 = Phi2[j + 1];
-      const Matrix6d S = P2 * QF * P2.transpose() + Q2[j + 1];
-      const Matrix6d K = QF * P2.transpose() * psd_pseudo_inverse(S);
-      Eigen::Matrix<double, 6, 12> AB;
-      AB << (Matrix6d::Identity() - K * P2) * F, K;
-      const Vector6d mean = K * dvec;
-      BatchEpoch e;
-      e.t = steps[j].t_end;
-      e.q_I_B = canonical(boxplus(steps[j].q_nominal, Eigen::Vector3d(mean.head<3>())));
-      e.bias_B = ep[k].bias_B + mean.tail<3>();
-      Matrix6d P = AB * joint * AB.transpose() + QF - K * P2 * QF;
-      e.P = 0.5 * (P + P.transpose());
-      out.push_back(e);
-    }
+  const double ta = a.t, tb = b.t;
+  const auto first =
+      std::upper_bound(samples.begin(), samples.end(), ta, [](double t, const GyroSample& s) { return t < s.t; });
+  const auto last =
+      std::lower_bound(samples.begin(), samples.end(), tb, [](const GyroSample& s, double t) { return s.t < t; });
+  if (!(ta < tb) || first == samples.begin() || last == samples.end()) {
+    throw BatchError("batch_at_gyro: the gyro samples do not cover the epochs");
   }
-  if (at_sample(ep.back().t)) out.push_back(ep.back());
+  std::vector<Step> steps;
+  Quaternion q = a.q_I_B;
+  for (auto it = first; it <= last; ++it) {
+    const double start = std::max(std::prev(it)->t, ta);
+    const double end = std::min(it->t, tb);
+    const Eigen::Vector3d omega_hat = rotate(gyro.q_B_G, it->omega_G) - a.bias_B;
+    const ErrorTransition tr = gyro_error_transition(omega_hat, end - start, gyro.arw, rrw);
+    q = (q * Exp(Eigen::Vector3d(omega_hat * (end - start)))).normalized();
+    steps.push_back(Step{end, tr.Phi, tr.Q, q, it->t < tb});
+  }
+  const std::size_t M = steps.size();
+  // Backward products from each boundary to t_b: Φ₂, Q₂.
+  std::vector<Matrix6d> Phi2(M + 1), Q2(M + 1);
+  Phi2[M].setIdentity();
+  Q2[M].setZero();
+  for (std::size_t j = M; j-- > 0;) {
+    Phi2[j] = Phi2[j + 1] * steps[j].Phi;
+    Q2[j] = Phi2[j + 1] * steps[j].Q * Phi2[j + 1].transpose() + Q2[j + 1];
+  }
+  Vector6d dvec;
+  dvec.head<3>() = boxminus(b.q_I_B, steps.back().q_nominal);
+  Eigen::Matrix<double, 12, 12> joint;
+  joint << a.P, cross, cross.transpose(), b.P;
+  if (piecewise) {
+    // The bridge ends at (δθ_b, δb of epoch a): replace the end's bias rows and columns by the
+    // start's (for one block per segment the two are the same variable inside a segment).
+    joint.block<12, 3>(0, 9) = joint.block<12, 3>(0, 3);
+    joint.block<3, 12>(9, 0) = joint.block<3, 12>(3, 0);
+    dvec.tail<3>().setZero();
+  } else {
+    dvec.tail<3>() = b.bias_B - a.bias_B;
+  }
+  Matrix6d F = Matrix6d::Identity(), QF = Matrix6d::Zero();
+  for (std::size_t j = 0; j + 1 < M; ++j) {  // boundaries 1 … M−1 (interior)
+    F = steps[j].Phi * F;
+    QF = steps[j].Phi * QF * steps[j].Phi.transpose() + steps[j].Q;
+    if (!steps[j].sample) continue;
+    const Matrix6d& P2 = Phi2[j + 1];
+    const Matrix6d S = P2 * QF * P2.transpose() + Q2[j + 1];
+    const Matrix6d K = QF * P2.transpose() * psd_pseudo_inverse(S);
+    Eigen::Matrix<double, 6, 12> AB;
+    AB << (Matrix6d::Identity() - K * P2) * F, K;
+    const Vector6d mean = K * dvec;
+    BatchEpoch e;
+    e.t = steps[j].t_end;
+    e.q_I_B = canonical(boxplus(steps[j].q_nominal, Eigen::Vector3d(mean.head<3>())));
+    e.bias_B = a.bias_B + mean.tail<3>();
+    Matrix6d P = AB * joint * AB.transpose() + QF - K * P2 * QF;
+    e.P = 0.5 * (P + P.transpose());
+    out.push_back(e);
+  }
+}
+
+std::vector<BatchEpoch> batch_at_gyro(const GyroModel& gyro, std::span<const GyroSample> samples,
+                                      const BatchResult& result) {
+  const std::vector<BatchEpoch>& ep = result.epochs;
+  if (ep.empty()) throw BatchError("batch_at_gyro: the result has no epochs");
+  if (result.cross.size() + 1 != ep.size()) throw BatchError("batch_at_gyro: result.cross must have N - 1 entries");
+  std::vector<BatchEpoch> out;
+  for (std::size_t k = 0; k + 1 < ep.size(); ++k) {
+    if (is_sample_time(samples, ep[k].t)) out.push_back(ep[k]);
+    batch_at_gyro_between(gyro, samples, result.bias_model, result.bias_segment_seconds, ep[k], ep[k + 1],
+                          result.cross[k], out);
+  }
+  if (is_sample_time(samples, ep.back().t)) out.push_back(ep.back());
   return out;
 }
 

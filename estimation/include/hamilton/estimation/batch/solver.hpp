@@ -45,6 +45,7 @@
 
 #include <cstddef>
 #include <functional>
+#include <memory>
 #include <optional>
 #include <span>
 #include <stdexcept>
@@ -240,6 +241,77 @@ BatchResult solve_batch(const GyroModel& gyro, std::span<const StarTracker> trac
                         std::span<const GyroSample> samples, std::span<const StarExposure> exposures,
                         const BatchOptions& options = {});
 
+/// One window of the batch: the exposures with start ≤ t ≤ end [s] are solved together.
+struct BatchWindow {
+  double start = 0.0;
+  double end = 0.0;
+};
+
+/// The windows solve_batch uses for exposures from t_first to t_last [s] (t_first ≤ t_last): one
+/// window [t_first, t_last] when options.window_seconds is 0 or the span fits in one; else
+/// n = max(2, ⌈(t_last − t_first − O) / (W − O)⌉) windows of the full length W, evenly spaced, the
+/// first starting at t_first and the last ending at t_last, so that consecutive ones overlap by at
+/// least O = window_overlap_seconds and none is short (a short window estimates the bias poorly at
+/// its join). Starts increase strictly. Windows that hold no exposure (a gap in the data longer than
+/// W − O) are skipped by the solver. Throws BatchError for invalid options.
+std::vector<BatchWindow> batch_windows(double t_first, double t_last, const BatchOptions& options);
+
+/// The final estimates of a run of consecutive epochs (WindowedBatch::take_final).
+struct BatchChunk {
+  /// Epochs in time order; each epoch is final (no later window changes it).
+  std::vector<BatchEpoch> epochs;
+  /// cross_next[k] = Cov(x_k, x_next), the cross-covariance of epoch k with the epoch that follows it
+  /// in time, which may be in the next chunk (same size as epochs); zero for the last epoch of all
+  /// data and where no window holds both.
+  std::vector<Matrix6d> cross_next;
+  /// The stars left out of the final solution at these epochs' times, in time order.
+  std::vector<EditRecord> edits;
+};
+
+/// The batch solved window by window, for data read window by window: memory is bounded by the
+/// windows that overlap (their data and Ceres problems), not by the record. solve_batch is this
+/// class over data in memory, so the two give the same estimates.
+///
+/// Protocol: for w = 0 … windows().size() − 1 in order, call solve_next() with window w's data,
+/// then take_final() for the estimates that the later windows no longer change: after window w,
+/// those before windows()[w + 1].start (all of them after the last window). The joins are blended as
+/// documented on BatchResult::cross and in docs/batch.md. Not thread-safe.
+class WindowedBatch {
+ public:
+  /// `t_first`, `t_last`: the first and last exposure time of all the data (they fix the window grid
+  /// and the bias-segment grid). Throws BatchError for invalid models or options (the rules of
+  /// solve_batch) or a non-finite or decreasing span.
+  WindowedBatch(const GyroModel& gyro, std::span<const StarTracker> trackers, const BatchOptions& options,
+                double t_first, double t_last);
+  ~WindowedBatch();
+  WindowedBatch(const WindowedBatch&) = delete;
+  WindowedBatch& operator=(const WindowedBatch&) = delete;
+
+  const std::vector<BatchWindow>& windows() const;
+  /// The index of the window solve_next() solves next (windows().size() when all are done).
+  std::size_t next_window() const;
+
+  /// Solves the next window. `exposures` (any order) must include every exposure of the data with
+  /// start ≤ t ≤ end of the window (others are ignored); `samples` (strictly increasing) must cover
+  /// them: a sample at or before the first and one at or after the last. A window without exposures
+  /// is skipped. Throws BatchError for invalid data (the rules of solve_batch, per window) or when
+  /// every window has been solved.
+  void solve_next(std::span<const GyroSample> samples, std::span<const StarExposure> exposures);
+
+  /// The estimates made final by the windows solved so far and not taken yet (moved out).
+  BatchChunk take_final();
+
+  /// The statistics of the windows solved so far, as in BatchResult (epochs, cross, edits empty;
+  /// windows counts the windows that held exposures).
+  BatchResult summary() const;
+
+ private:
+  friend BatchResult solve_batch(const GyroModel&, std::span<const StarTracker>, std::span<const GyroSample>,
+                                 std::span<const StarExposure>, const BatchOptions&);
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
 /// Estimates at the gyro sample times t with result.epochs.front().t ≤ t ≤ result.epochs.back().t
 /// (samples at an epoch time get that epoch), by the exact Gaussian bridge between the two
 /// neighbouring epochs k, k+1: with the error-state transitions of gyro_error_transition (the
@@ -255,5 +327,16 @@ BatchResult solve_batch(const GyroModel& gyro, std::span<const StarTracker> trac
 /// solve_batch. Throws BatchError if the result is empty or inconsistent.
 std::vector<BatchEpoch> batch_at_gyro(const GyroModel& gyro, std::span<const GyroSample> samples,
                                       const BatchResult& result);
+
+/// batch_at_gyro for one interval between consecutive epochs a and b (a.t < b.t) with their
+/// cross-covariance `cross` = Cov(x_a, x_b), for results taken chunk by chunk: appends the
+/// estimates at the gyro sample times strictly between a.t and b.t to `out`. `bias_model` and
+/// `bias_segment_seconds` are the result's; `samples` must cover [a.t, b.t].
+void batch_at_gyro_between(const GyroModel& gyro, std::span<const GyroSample> samples, BiasModel bias_model,
+                           double bias_segment_seconds, const BatchEpoch& a, const BatchEpoch& b,
+                           const Matrix6d& cross, std::vector<BatchEpoch>& out);
+
+/// True when some sample of `samples` (increasing) is at exactly t.
+bool is_sample_time(std::span<const GyroSample> samples, double t);
 
 }  // namespace hamilton::batch
