@@ -5,6 +5,7 @@
 #include <hamilton/core/kinematics.hpp>
 #include <hamilton/core/quaternion.hpp>
 #include <hamilton/core/rotation.hpp>
+#include <hamilton/estimation/batch/solver.hpp>
 #include <hamilton/estimation/mekf.hpp>
 #include <hamilton/io/dataset.hpp>
 
@@ -73,6 +74,49 @@ TEST(PipelineEdges, StarsOutsideTheGyroRecordAreCountedAndLoggedByEveryMethod) {
     EXPECT_GE(r.rows.front().t, data.gyro.front().t);
     EXPECT_LE(r.rows.back().t, data.gyro.back().t);
     EXPECT_TRUE(r.distrust.empty());
+  }
+}
+
+// rrw = 0 declares a constant bias (docs/dataset-format.md): the batch solves it as one bias block
+// (the random-walk model needs rrw > 0, and bias segments mean nothing for it, so --bias-segment is
+// ignored), which is the solver's constant model exactly, and the estimate of the constant bias is
+// within its σ of the truth.
+TEST(PipelineEdges, AConstantBiasDatasetGetsTheBatchsConstantBiasModel) {
+  SimConfig cfg;
+  cfg.duration = 600.0;
+  cfg.rrw = 0.0;
+  const SimData d = simulate(cfg, 21u);
+  io::Dataset data;
+  const MekfParameters p = params_for(cfg, 1e-4);
+  data.info.epoch = "2026-03-20T00:00:00Z";
+  data.info.reference_frame = "ICRF";
+  data.info.gyro = p.gyro;
+  data.info.trackers = p.trackers;
+  data.gyro = d.gyro;
+  data.exposures = d.exposures;
+  ASSERT_EQ(data.info.gyro.rrw, 0.0);
+
+  app::EstimateOptions o;
+  o.method = app::Method::batch;
+  o.batch = app::program_batch_options();
+  o.batch.bias_segment_seconds = 30.0;
+  const app::EstimateResult r = app::run_estimator(data, o);
+  ASSERT_FALSE(r.rows.empty());
+  EXPECT_TRUE(r.distrust.empty());
+
+  batch::BatchOptions constant = app::program_batch_options();
+  constant.bias_model = batch::BiasModel::constant;
+  const batch::BatchResult ref = batch::solve_batch(data.info.gyro, data.info.trackers, data.gyro, data.exposures, constant);
+  ASSERT_EQ(r.rows.size(), ref.epochs.size());
+  for (std::size_t i = 0; i < r.rows.size(); ++i) {
+    ASSERT_EQ(r.rows[i].q_I_B.xyzw(), ref.epochs[i].q_I_B.xyzw()) << i;
+    ASSERT_EQ(r.rows[i].bias_B, r.rows.front().bias_B) << i;
+    ASSERT_EQ(r.rows[i].sigma_bias_B, r.rows.front().sigma_bias_B) << i;
+  }
+  // The simulator's bias is constant at bias0_B when rrw = 0.
+  for (int k = 0; k < 3; ++k) {
+    EXPECT_LT(std::abs(r.rows.front().bias_B[k] - cfg.bias0_B[k]), 4.0 * r.rows.front().sigma_bias_B[k]) << k;
+    EXPECT_GT(r.rows.front().sigma_bias_B[k], 0.0);
   }
 }
 

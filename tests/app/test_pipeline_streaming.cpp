@@ -7,6 +7,7 @@
 #include <hamilton/core/kinematics.hpp>
 #include <hamilton/core/quaternion.hpp>
 #include <hamilton/core/rotation.hpp>
+#include <hamilton/estimation/batch/solver.hpp>
 #include <hamilton/estimation/mekf.hpp>
 #include <hamilton/io/dataset.hpp>
 
@@ -214,6 +215,85 @@ TEST_F(StreamingPipeline, AnInputErrorMidwayLeavesNoOutput) {
   for (const auto& entry : fs::directory_iterator(tmp.path)) left.push_back(entry.path().filename().string());
   std::sort(left.begin(), left.end());
   EXPECT_EQ(left, (std::vector<std::string>{"ds6"}));
+}
+
+// The program's batch reads the record window by window and passes each estimate on once no later
+// window can change it; the reference is the solver's whole-record API (batch::solve_batch and
+// batch_at_gyro over the data in memory, which merges the same windows at the end). The record has
+// exposures before the gyro record (left out) and a gap in the exposures longer than a window
+// (windows without data, a join across the gap), so every part of the reading is exercised.
+TEST_F(StreamingPipeline, BatchWindowByWindowMatchesTheWholeRecordSolve) {
+  SimConfig cfg;
+  cfg.duration = 1500.0;
+  cfg.gap_start = 500.0;
+  cfg.gap_end = 1000.0;
+  cfg.trackers = {SimTracker{}, SimTracker{Quaternion::from_xyzw(0.0, std::sqrt(0.5), 0.0, std::sqrt(0.5)), 4e-5}};
+  SimData d = simulate(cfg, 11u);
+  for (StarExposure& e : d.exposures) {
+    for (StarObservation& o : e.stars) o.sigma = cfg.trackers[e.tracker].sigma;
+  }
+  // The gyro record starts at 10.1 s: the exposures before it cannot be propagated to.
+  std::vector<GyroSample> gyro;
+  for (const GyroSample& g : d.gyro) {
+    if (g.t >= 10.1) gyro.push_back(g);
+  }
+  const fs::path dir = tmp.path / "batch";
+  io::write_dataset(dir, info_for(cfg), gyro, d.exposures);
+  const io::Dataset data = io::load_dataset(dir);
+  std::vector<StarExposure> inside;
+  std::size_t stars = 0;
+  for (const StarExposure& e : data.exposures) {
+    stars += e.stars.size();
+    if (e.t >= data.gyro.front().t && e.t <= data.gyro.back().t) inside.push_back(e);
+  }
+  ASSERT_LT(inside.size(), data.exposures.size());
+
+  app::EstimateOptions o;
+  o.method = app::Method::batch;
+  o.batch = app::program_batch_options();
+  o.batch.window_seconds = 240.0;
+  o.batch.window_overlap_seconds = 60.0;
+  o.fault_detection = false;
+  o.collect_residuals = true;
+  const batch::BatchResult ref = batch::solve_batch(data.info.gyro, data.info.trackers, data.gyro, inside, o.batch);
+  ASSERT_GT(ref.windows, 4u);
+  const std::vector<batch::BatchWindow> grid = batch::batch_windows(inside.front().t, inside.back().t, o.batch);
+  ASSERT_GT(grid.size(), ref.windows) << "no window falls in the gap";
+  for (const app::OutputTimes at : {app::OutputTimes::exposures, app::OutputTimes::gyro}) {
+    SCOPED_TRACE(std::string("--at ") + app::to_string(at));
+    o.at = at;
+    const std::vector<batch::BatchEpoch> want =
+        at == app::OutputTimes::exposures ? ref.epochs : batch::batch_at_gyro(data.info.gyro, data.gyro, ref);
+    const app::EstimateResult mem = app::run_estimator(data, o);
+    ASSERT_EQ(mem.rows.size(), want.size());
+    for (std::size_t i = 0; i < want.size(); ++i) {
+      ASSERT_EQ(mem.rows[i].t, want[i].t) << i;
+      ASSERT_EQ(mem.rows[i].q_I_B.xyzw(), want[i].q_I_B.xyzw()) << i;
+      ASSERT_EQ(mem.rows[i].bias_B, want[i].bias_B) << i;
+      for (int k = 0; k < 3; ++k) ASSERT_EQ(mem.rows[i].sigma_att[k], std::sqrt(want[i].P(k, k))) << i;
+    }
+    // Every star is counted once: used, edited or left out.
+    EXPECT_EQ(mem.stars_used + mem.stars_rejected, stars);
+    EXPECT_EQ(mem.residuals.size(), stars);
+    EXPECT_TRUE(std::is_sorted(mem.residuals.begin(), mem.residuals.end(),
+                               [](const app::StarVerdict& a, const app::StarVerdict& b) { return a.t < b.t; }));
+    std::size_t outside = 0;
+    for (const app::StarVerdict& v : mem.residuals) outside += v.verdict == "outside gyro record" ? 1 : 0;
+    EXPECT_EQ(outside, stars - [&] {
+      std::size_t n = 0;
+      for (const StarExposure& e : inside) n += e.stars.size();
+      return n;
+    }());
+    // And the files, streamed from disk, are those of the rows in memory.
+    app::write_estimate(tmp.path / "mem.csv", data.info, mem, app::OutputFormat::csv);
+    app::write_residuals(tmp.path / "mem_res.csv", data.info, mem.residuals);
+    const app::EstimateResult s =
+        app::estimate_files(dir, o, tmp.path / "s.csv", app::OutputFormat::csv, tmp.path / "s_res.csv");
+    EXPECT_EQ(s.row_count, mem.rows.size());
+    EXPECT_EQ(s.solver_summary, mem.solver_summary);
+    EXPECT_TRUE(slurp(tmp.path / "mem.csv") == slurp(tmp.path / "s.csv"));
+    EXPECT_TRUE(slurp(tmp.path / "mem_res.csv") == slurp(tmp.path / "s_res.csv"));
+  }
 }
 
 }  // namespace
