@@ -2,9 +2,11 @@
 // (app::estimate_files: gyro.csv and stars.csv read as the filter runs, rows written as they are
 // final) over 1 h, 1 d, 7 d and 30 d, compared with the in-memory path that `hamilton estimate`
 // used before (io::load_dataset + app::run_estimator + app::write_estimate; still what the demo,
-// the accuracy benchmark and the batch use), which is run up to 1 d only (its memory grows with
+// the accuracy benchmark use), which is run up to 1 d only (its memory grows with
 // the record: a week takes ~0.7 GB). The smoother's streaming path shows its O(measurement epochs)
-// memory (smoother.hpp). Results: docs/benchmarks.md, "Streaming and memory".
+// memory (smoother.hpp), and the batch's window-by-window path its O(window) memory: flat in the
+// record length, against the whole-record batch it replaced (1.47 GB for a week in issue 12).
+// Results: docs/benchmarks.md, "Streaming and memory".
 //
 // Memory is measured two ways: `peak_heap_MB`, the high-water mark of live operator-new bytes
 // during the run, from the counting operator new/delete below (exact, and independent of what
@@ -229,6 +231,8 @@ BENCHMARK_CAPTURE(Streaming, SmootherExposures, app::Method::smoother, app::Outp
     ->Arg(kHour)->Arg(kDay)->Arg(kWeek)->Unit(benchmark::kSecond)->Iterations(1)->UseRealTime();
 BENCHMARK_CAPTURE(Streaming, SmootherGyro, app::Method::smoother, app::OutputTimes::gyro)
     ->Arg(kHour)->Arg(kDay)->Unit(benchmark::kSecond)->Iterations(1)->UseRealTime();
+BENCHMARK_CAPTURE(Streaming, BatchExposures, app::Method::batch, app::OutputTimes::exposures)
+    ->Arg(kHour)->Arg(kDay)->Arg(kWeek)->Arg(kMonth)->Unit(benchmark::kSecond)->Iterations(1)->UseRealTime();
 BENCHMARK_CAPTURE(InMemory, MekfExposures, app::Method::mekf, app::OutputTimes::exposures)
     ->Arg(kHour)->Arg(kDay)->Unit(benchmark::kSecond)->Iterations(1)->UseRealTime();
 BENCHMARK_CAPTURE(InMemory, MekfGyro, app::Method::mekf, app::OutputTimes::gyro)

@@ -114,7 +114,7 @@ Outcome run_one(const Job& job, const app::EstimateOptions& options, app::Output
   try {
     // Streams from the input files to the outputs (the MEKF in bounded memory); the outputs are
     // published together at the end. The estimate's time includes the reading and writing it
-    // interleaves; read_seconds is dataset.json's (and the batch's whole dataset).
+    // interleaves; read_seconds is dataset.json's.
     const auto t0 = std::chrono::steady_clock::now();
     io::DatasetInfo info;
     o.result = app::estimate_files(job.dataset, options, job.out, format, residuals,

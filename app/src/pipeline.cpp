@@ -71,7 +71,7 @@ batch::BatchOptions program_batch_options() {
   batch::BatchOptions o;
   o.loss = batch::Loss::huber;
   o.edit_sigma = 4.0;
-  o.window_seconds = 21600.0;
+  o.window_seconds = 14400.0;
   return o;
 }
 

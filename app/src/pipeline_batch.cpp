@@ -202,6 +202,8 @@ class WindowReader {
       stars_outside_ += exposure_.stars.size();
       if (options_.collect_residuals) append(rejected_exposure_verdicts(exposure_, info_, "outside gyro record"));
     } else {
+      // The reader grows the list by doubling; a window holds hundreds of thousands of stars.
+      exposure_.stars.shrink_to_fit();
       exposures_.push_back(std::move(exposure_));
     }
     have_exposure_ = next_exposure_(exposure_);

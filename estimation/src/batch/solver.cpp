@@ -118,6 +118,7 @@ bool usable(const StarObservation& s) {
 // The window's data: epochs [first, last] of the sorted exposures.
 detail::PreparedData prepare(std::span<const StarExposure* const> sorted, std::span<const StarTracker> trackers) {
   detail::PreparedData d;
+  for (const StarTracker& tr : trackers) d.q_B_S.push_back(tr.q_B_S);
   for (const StarExposure* e : sorted) {
     if (d.t.empty() || e->t != d.t.back()) {
       d.t.push_back(e->t);
@@ -129,10 +130,9 @@ detail::PreparedData prepare(std::span<const StarExposure* const> sorted, std::s
       s.epoch = d.t.size() - 1;
       s.tracker = e->tracker;
       s.index = i;
-      s.q_B_S = tr.q_B_S;
-      s.obs = e->stars[i];
-      if (s.obs.sigma == 0.0) s.obs.sigma = tr.sigma;
-      if (usable(s.obs)) d.stars.push_back(std::move(s));
+      s.obs = &e->stars[i];
+      s.sigma = s.obs->sigma == 0.0 ? tr.sigma : s.obs->sigma;
+      if (usable(s.observation())) d.stars.push_back(s);
     }
   }
   d.star_begin.push_back(d.stars.size());
@@ -214,7 +214,7 @@ InitialGuess initialize(const GyroModel& gyro, std::span<const StarTracker> trac
       std::vector<VectorPair> pairs;
       for (std::size_t i = data.star_begin[k]; i < data.star_begin[k + 1]; ++i) {
         const PreparedStar& s = data.stars[i];
-        pairs.push_back(VectorPair{rotate(s.q_B_S, s.obs.b_S), s.obs.r_I, s.obs.sigma});
+        pairs.push_back(VectorPair{rotate(data.q_B_S[s.tracker], s.obs->b_S), s.obs->r_I, s.sigma});
       }
       if (pairs.size() < 2) continue;
       try {

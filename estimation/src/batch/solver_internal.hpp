@@ -10,13 +10,17 @@
 
 namespace hamilton::batch::detail {
 
-/// One usable star, with its σ resolved (tracker default applied) and its tracker's mounting.
+/// One usable star: where it is (its epoch, tracker and index in its exposure), its observation
+/// (in the caller's exposures, which outlive the window's solve: a window's data are not copied)
+/// and its σ resolved (the tracker's default applied).
 struct PreparedStar {
   std::size_t epoch = 0;       // index into PreparedData::t (window-local)
   std::size_t tracker = 0;
   std::size_t index = 0;       // index in its exposure
-  Quaternion q_B_S = Quaternion::identity();
-  StarObservation obs;         // obs.sigma > 0
+  const StarObservation* obs = nullptr;
+  double sigma = 0.0;          // > 0
+  /// The observation with the resolved σ (and without its identifier).
+  StarObservation observation() const { return StarObservation{obs->b_S, obs->r_I, sigma, {}}; }
 };
 
 /// The data of one window: epochs in increasing time, stars grouped by epoch, and the bias block
@@ -24,6 +28,7 @@ struct PreparedStar {
 /// epoch (random walk, bias_segment_seconds = 0), one per segment, or one in all (constant).
 struct PreparedData {
   std::vector<double> t;                       // distinct exposure times [s]
+  std::vector<Quaternion> q_B_S;               // the mounting of every tracker
   std::vector<PreparedStar> stars;             // sorted by epoch
   std::vector<std::size_t> star_begin;         // stars of epoch k: [star_begin[k], star_begin[k+1])
   std::vector<std::size_t> segment;            // bias block of epoch k (size N)

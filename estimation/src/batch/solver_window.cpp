@@ -75,9 +75,9 @@ class WindowSolver {
     stars_.reserve(data.stars.size());
     for (const PreparedStar& s : data.stars) {
       if (options.autodiff_residuals) {
-        stars_.push_back(make_autodiff_star_cost(s.q_B_S, s.obs));
+        stars_.push_back(make_autodiff_star_cost(data.q_B_S[s.tracker], s.observation()));
       } else {
-        stars_.push_back(std::make_unique<StarCost>(s.q_B_S, s.obs));
+        stars_.push_back(std::make_unique<StarCost>(data.q_B_S[s.tracker], s.observation()));
       }
     }
     active_.assign(data.stars.size(), 1);
@@ -412,7 +412,7 @@ void solve_window(const GyroModel& gyro, std::span<const GyroSample> samples, co
       e.t = data.t[s.epoch];
       e.tracker = s.tracker;
       e.index = s.index;
-      e.star_id = s.obs.star_id;
+      e.star_id = s.obs->star_id;
       e.normalized_residual = rho[i];
       e.pass = solver.edit_pass()[i];
       e.reason = EditReason::sigma_edit;

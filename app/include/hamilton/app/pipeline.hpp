@@ -43,9 +43,11 @@ const char* to_string(Method method);
 ///     a library caller who knows the data is clean may prefer plain least squares;
 ///   * edit_sigma = 4 (library: 0, off): the same reason; an edited star is logged, never silently
 ///     dropped, and σ-editing at 4×RMS leaves a consistent model's stars alone (docs/batch.md);
-///   * window_seconds = 21600 (library: 0, one window): a full day of data at 6 h windows stays at
-///     ~350 MB and solves faster than one 24 h window (docs/batch.md, docs/benchmarks.md); a
-///     record that fits in one window is still solved in one (run_estimator).
+///   * window_seconds = 14400 (library: 0, one window): the program solves window by window in the
+///     memory of one window's problem (about 1.2 KB per star in it), so a 4 h window of dense data
+///     (two trackers at 1 Hz with 10 stars each: 288,000 stars) stays under 400 MB for any record
+///     length, and solves faster per hour than one long window (docs/batch.md, "Memory"); a record
+///     that fits in one window is still solved in one.
 batch::BatchOptions program_batch_options();
 
 struct EstimateOptions {
@@ -174,8 +176,9 @@ struct EstimateSink {
 /// one row of look-ahead); smoother: O(measurement epochs) (smoother.hpp; the gyro record is read
 /// twice, for the forward pass and for the rows at gyro times, and never held). Input errors
 /// (InputError) surface when the reading reaches them, possibly after rows went to the sink.
-/// Throws std::invalid_argument for Method::batch (it needs the whole record; use run_estimator)
-/// and in the cases of run_estimator.
+/// Batch: the record is read twice (its extent and faults, then window by window) and never held;
+/// memory is that of one window's problem (docs/estimators.md, "Memory"), each row goes to the sink
+/// once no later window can change it. Throws in the cases of run_estimator.
 EstimateResult run_estimator_streaming(const std::filesystem::path& dir, const io::DatasetInfo& info,
                                        const EstimateOptions& options, const EstimateSink& sink,
                                        const ProgressFn& progress = {});
@@ -239,9 +242,9 @@ class ResidualWriter {
 /// estimate and the residual log are written row by row, so the MEKF's memory does not grow with
 /// the record. The AEM's header states START_TIME and STOP_TIME (the first and last epoch)
 /// before the data, so an AEM is formatted at the end from the rows kept as AttitudeSamples
-/// (about 80 bytes each). The batch loads the whole dataset (io::load_dataset without truth).
-/// Returns the result without rows; `read_seconds` gets the time spent reading dataset.json (and,
-/// for the batch, the data), and `info` the dataset.json it read (to name trackers in reports).
+/// (about 80 bytes each). The batch streams too, window by window (run_estimator_streaming).
+/// Returns the result without rows; `read_seconds` gets the time spent reading dataset.json, and
+/// `info` the dataset.json it read (to name trackers in reports).
 EstimateResult estimate_files(const std::filesystem::path& dir, const EstimateOptions& options,
                               const std::filesystem::path& out, OutputFormat format,
                               const std::filesystem::path& residuals, const ProgressFn& progress = {},
