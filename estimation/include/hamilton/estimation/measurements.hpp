@@ -6,6 +6,7 @@
 #pragma once
 
 #include <hamilton/core/quaternion.hpp>
+#include <hamilton/estimation/calibration.hpp>
 
 #include <Eigen/Core>
 
@@ -24,19 +25,36 @@ struct GyroSample {
   Eigen::Vector3d omega_G = Eigen::Vector3d::Zero();  ///< [rad/s]
 };
 
-/// Gyro package description and noise model: ω_meas = ω_true + b + η_v, ḃ = η_u.
+/// Gyro package description and noise model: ω_meas = (I + K) ω_true + b + η_v, ḃ = η_u
+/// (calibration.hpp; K is `calibration`, zero unless the dataset declares it).
 struct GyroModel {
   Quaternion q_B_G = Quaternion::identity();  ///< mounting: G-components → B-components
   double arw = 0.0;                           ///< σ_v, angle random walk [rad/s^½]
   double rrw = 0.0;                           ///< σ_u, rate random walk [rad/s^{3/2}]
   std::optional<double> bias_sigma;           ///< 1σ prior of each bias component [rad/s]
+  /// Known scale factor and misalignment (dataset.json gyro.scale_factor, gyro.misalignment).
+  /// Every estimator applies it to each rate before use (apply_known_calibration). Default zero:
+  /// an ideal gyro, the rates used as read.
+  GyroCalibration calibration = {};
+  /// Prior σ of K for in-flight calibration, centred on `calibration` (dataset.json
+  /// gyro.sigma_scale_factor, gyro.sigma_misalignment; defaults 1000 ppm). Unused otherwise.
+  GyroCalibrationPrior calibration_prior = {};
 };
 
-/// One star tracker: identifier, mounting and default per-axis line-of-sight noise.
+/// One star tracker: identifier, mounting, default per-axis line-of-sight noise, time-tag latency.
 struct StarTracker {
   std::string id;                             ///< matches the `tracker` column of stars.csv
-  Quaternion q_B_S = Quaternion::identity();  ///< mounting: S-components → B-components
+  /// Declared mounting: S-components → B-components. The true one is q_B_S ⊗ Exp(δ_S) with δ_S
+  /// unknown (zero unless an estimator calibrates it).
+  Quaternion q_B_S = Quaternion::identity();
   double sigma = 0.0;                         ///< default 1σ per-axis line-of-sight noise [rad]
+  /// Known latency [s] (dataset.json star_trackers[].latency): the t of this tracker's rows is the
+  /// true mid-exposure time plus latency. Every estimator uses true_time(t, latency)
+  /// (apply_known_latency). Default 0: the rows' t is the true time.
+  double latency = 0.0;
+  /// Prior σ of δ_S and of the latency for in-flight calibration, centred on δ_S = 0 and on
+  /// `latency` (dataset.json star_trackers[].sigma_alignment, sigma_latency; defaults 0.1°, 0.1 s).
+  TrackerCalibrationPrior calibration_prior = {};
 };
 
 /// One identified star in one exposure: the measured line of sight and the catalog direction.
