@@ -83,10 +83,48 @@ class Checker {
     const double v = number(n);
     if (zero_allowed && v == 0.0) return v;
     if (!(v >= lo && v <= hi)) {
-      fail(n, fmt::format("must be {}in [{:g}, {:g}] {} ({}), found {}", zero_allowed ? "0 or " : "", lo, hi, unit,
-                          why, v));
+      fail(n, fmt::format("must be {}in [{:g}, {:g}]{}{} ({}), found {}", zero_allowed ? "0 or " : "", lo, hi,
+                          *unit ? " " : "", unit, why, v));
     }
     return v;
+  }
+  // A value in [−bound, bound] [unit] (unit may be empty: dimensionless).
+  double number_within(const Node& n, double bound, const char* unit, const char* why) const {
+    return number_in_range(n, -bound, bound, unit, false, why);
+  }
+  // An array of exactly 3 numbers, each in [−bound, bound].
+  Eigen::Vector3d vector3_within(const Node& n, double bound, const char* unit, const char* why) const {
+    expect(n, json::value_t::array, "an array of 3 numbers");
+    if (n.value->size() != 3) fail(n, fmt::format("expected an array of 3 numbers, found {} values", n.value->size()));
+    Eigen::Vector3d v;
+    for (std::size_t i = 0; i < 3; ++i) v[static_cast<Eigen::Index>(i)] = number_within(element(n, i), bound, unit, why);
+    return v;
+  }
+  // 3 rows of 3 numbers with a zero diagonal and off-diagonal elements in [−bound, bound]
+  // (dimensionless): the misalignment part of the gyro's K.
+  Eigen::Matrix3d misalignment(const Node& n, double bound, const char* why) const {
+    const char* shape = "3 rows of 3 numbers [[0, m_xy, m_xz], [m_yx, 0, m_yz], [m_zx, m_zy, 0]]";
+    expect(n, json::value_t::array, shape);
+    if (n.value->size() != 3) fail(n, fmt::format("expected {}, found {} rows", shape, n.value->size()));
+    Eigen::Matrix3d m;
+    for (std::size_t i = 0; i < 3; ++i) {
+      const Node row = element(n, i);
+      expect(row, json::value_t::array, "a row of 3 numbers");
+      if (row.value->size() != 3) fail(row, fmt::format("expected a row of 3 numbers, found {} values", row.value->size()));
+      for (std::size_t j = 0; j < 3; ++j) {
+        const Node e = element(row, j);
+        const auto r = static_cast<Eigen::Index>(i), c = static_cast<Eigen::Index>(j);
+        if (i == j) {
+          m(r, c) = number(e);
+          if (m(r, c) != 0.0) {
+            fail(e, fmt::format("the diagonal must be 0 (the diagonal of K is gyro.scale_factor), found {}", m(r, c)));
+          }
+        } else {
+          m(r, c) = number_within(e, bound, "", why);
+        }
+      }
+    }
+    return m;
   }
   Quaternion quaternion(const Node& n) const {
     expect(n, json::value_t::array, "an array [x, y, z, w]");
@@ -178,6 +216,22 @@ DatasetInfo check_document(const json& root, const Checker& c) {
                           "the bias is always estimated; for a calibrated gyro give its residual bias "
                           "uncertainty, e.g. 1e-7 rad/s = 0.02 deg/h");
   }
+  if (const auto n = c.find(gyro, "scale_factor")) {
+    info.gyro.calibration.scale_factor =
+        c.vector3_within(*n, kMaxScaleFactor, "", "a scale-factor error of at most 10%");
+  }
+  if (const auto n = c.find(gyro, "misalignment")) {
+    info.gyro.calibration.misalignment = c.misalignment(*n, kMaxMisalignment, "a misalignment of at most 0.1 rad");
+  }
+  constexpr const char* kWhySigmaK = "1 ppb to 10%";
+  if (const auto n = c.find(gyro, "sigma_scale_factor")) {
+    info.gyro.calibration_prior.sigma_scale_factor =
+        c.number_in_range(*n, kMinSigmaCalibrationK, kMaxSigmaCalibrationK, "", false, kWhySigmaK);
+  }
+  if (const auto n = c.find(gyro, "sigma_misalignment")) {
+    info.gyro.calibration_prior.sigma_misalignment =
+        c.number_in_range(*n, kMinSigmaCalibrationK, kMaxSigmaCalibrationK, "", false, kWhySigmaK);
+  }
 
   const Node trackers = c.get(doc, "star_trackers");
   c.expect(trackers, json::value_t::array, "an array");
@@ -200,6 +254,17 @@ DatasetInfo check_document(const json& root, const Checker& c) {
     tracker.q_B_S = c.quaternion(c.get(t, "q_body_sensor"));
     tracker.sigma = c.number_in_range(c.get(t, "sigma"), kMinStarSigma, kMaxStarSigma, "rad", false,
                                       "20 microarcseconds to 5.7 deg");
+    if (const auto n = c.find(t, "latency")) {
+      tracker.latency = c.number_within(*n, kMaxLatency, "s", "the time tag minus the true mid-exposure time");
+    }
+    if (const auto n = c.find(t, "sigma_alignment")) {
+      tracker.calibration_prior.sigma_alignment =
+          c.number_in_range(*n, kMinSigmaAlignment, kMaxSigmaAlignment, "rad", false, "20 microarcseconds to 5.7 deg");
+    }
+    if (const auto n = c.find(t, "sigma_latency")) {
+      tracker.calibration_prior.sigma_latency =
+          c.number_in_range(*n, kMinSigmaLatency, kMaxSigmaLatency, "s", false, "1 ns to 10 s");
+    }
     info.trackers.push_back(std::move(tracker));
   }
 
@@ -239,12 +304,15 @@ bool is_known_member(std::string_view object, const std::string& key) {
   if (object.empty()) {
     return one_of({"format", "name", "epoch", "reference_frame", "gyro", "star_trackers", "stars", "truth"});
   }
-  if (object == "/gyro") return one_of({"file", "q_body_sensor", "arw", "rrw", "bias_sigma"});
+  if (object == "/gyro") {
+    return one_of({"file", "q_body_sensor", "arw", "rrw", "bias_sigma", "scale_factor", "misalignment",
+                   "sigma_scale_factor", "sigma_misalignment"});
+  }
   if (object == "/stars" || object == "/truth") return key == "file";
   constexpr std::string_view kTrackers = "/star_trackers/";
   if (object.starts_with(kTrackers) && object.size() > kTrackers.size() &&
       object.find_first_not_of("0123456789", kTrackers.size()) == std::string_view::npos) {
-    return one_of({"id", "q_body_sensor", "sigma"});
+    return one_of({"id", "q_body_sensor", "sigma", "latency", "sigma_alignment", "sigma_latency"});
   }
   return false;
 }
@@ -314,6 +382,7 @@ DatasetInfo read_dataset_info(const std::filesystem::path& dir) {
 std::string format_dataset_info(const DatasetInfo& info) {
   using ojson = nlohmann::ordered_json;
   auto quat = [](const Quaternion& q) { return ojson::array({q.x(), q.y(), q.z(), q.w()}); };
+  auto vec3 = [](const Eigen::Vector3d& v) { return ojson::array({v.x(), v.y(), v.z()}); };
   ojson doc;
   doc["format"] = kDatasetFormat;
   doc["name"] = info.name;
@@ -325,6 +394,18 @@ std::string format_dataset_info(const DatasetInfo& info) {
   gyro["arw"] = info.gyro.arw;
   gyro["rrw"] = info.gyro.rrw;
   if (info.gyro.bias_sigma) gyro["bias_sigma"] = *info.gyro.bias_sigma;
+  // Calibration keys only when they say something, so that a dataset without calibration is
+  // written byte for byte as before the keys existed.
+  const GyroCalibration& cal = info.gyro.calibration;
+  if (!(cal.scale_factor.array() == 0.0).all()) gyro["scale_factor"] = vec3(cal.scale_factor);
+  if (!(cal.misalignment.array() == 0.0).all()) {
+    ojson rows = ojson::array();
+    for (Eigen::Index i = 0; i < 3; ++i) rows.push_back(vec3(cal.misalignment.row(i).transpose()));
+    gyro["misalignment"] = std::move(rows);
+  }
+  const GyroCalibrationPrior& gp = info.gyro.calibration_prior;
+  if (gp.sigma_scale_factor != GyroCalibrationPrior{}.sigma_scale_factor) gyro["sigma_scale_factor"] = gp.sigma_scale_factor;
+  if (gp.sigma_misalignment != GyroCalibrationPrior{}.sigma_misalignment) gyro["sigma_misalignment"] = gp.sigma_misalignment;
   doc["gyro"] = std::move(gyro);
   ojson trackers = ojson::array();
   for (const StarTracker& t : info.trackers) {
@@ -332,6 +413,10 @@ std::string format_dataset_info(const DatasetInfo& info) {
     o["id"] = t.id;
     o["q_body_sensor"] = quat(t.q_B_S);
     o["sigma"] = t.sigma;
+    if (t.latency != 0.0) o["latency"] = t.latency;
+    const TrackerCalibrationPrior& tp = t.calibration_prior;
+    if (tp.sigma_alignment != TrackerCalibrationPrior{}.sigma_alignment) o["sigma_alignment"] = tp.sigma_alignment;
+    if (tp.sigma_latency != TrackerCalibrationPrior{}.sigma_latency) o["sigma_latency"] = tp.sigma_latency;
     trackers.push_back(std::move(o));
   }
   doc["star_trackers"] = std::move(trackers);

@@ -914,6 +914,247 @@ TEST(DatasetJson, BadContentNamesTheLine) {
   EXPECT_TRUE(fails("[1, 2]\n", "dataset.json:1: ", "expected a JSON object"));
 }
 
+// ---- sensor calibration keys (issue 13) ---------------------------------------------------------
+
+// A dataset.json with every calibration key, laid out so that line numbers are known.
+const char* const kCalibratedJson =
+    "{\n"                                                                          // 1
+    "  \"format\": \"hamilton-dataset/1\",\n"                                      // 2
+    "  \"name\": \"calibrated\",\n"                                                // 3
+    "  \"epoch\": \"2026-03-20T00:00:00Z\",\n"                                     // 4
+    "  \"reference_frame\": \"ICRF\",\n"                                           // 5
+    "  \"gyro\": {\n"                                                              // 6
+    "    \"file\": \"gyro.csv\",\n"                                                // 7
+    "    \"arw\": 3.1623e-7,\n"                                                    // 8
+    "    \"rrw\": 3.1623e-10,\n"                                                   // 9
+    "    \"scale_factor\": [3e-4, -2e-4, 2.5e-4],\n"                               // 10
+    "    \"misalignment\": [\n"                                                    // 11
+    "      [0, 5e-5, -3e-5],\n"                                                    // 12
+    "      [8e-5, 0, 1e-4],\n"                                                     // 13
+    "      [-6e-5, 4e-5, 0]\n"                                                     // 14
+    "    ],\n"                                                                     // 15
+    "    \"sigma_scale_factor\": 5e-4,\n"                                          // 16
+    "    \"sigma_misalignment\": 2e-4\n"                                           // 17
+    "  },\n"                                                                       // 18
+    "  \"star_trackers\": [\n"                                                     // 19
+    "    { \"id\": \"st1\", \"q_body_sensor\": [0, 0, 0, 1], \"sigma\": 2.9e-5,\n"  // 20
+    "      \"latency\": 0.02, \"sigma_alignment\": 1e-4, \"sigma_latency\": 0.01 },\n"  // 21
+    "    { \"id\": \"st2\", \"q_body_sensor\": [0, 0, 0, 1], \"sigma\": 2.9e-5,\n"  // 22
+    "      \"latency\": -0.05 }\n"                                                 // 23
+    "  ],\n"                                                                       // 24
+    "  \"stars\": { \"file\": \"stars.csv\" }\n"                                   // 25
+    "}\n";                                                                         // 26
+
+// The keys the calibration added; none may appear in a dataset.json that declares nothing.
+const char* const kCalibrationKeys[] = {"\"scale_factor\"",       "\"misalignment\"", "\"sigma_scale_factor\"",
+                                        "\"sigma_misalignment\"", "\"latency\"",      "\"sigma_alignment\"",
+                                        "\"sigma_latency\""};
+
+std::size_t occurrences(const std::string& text, const std::string& needle) {
+  std::size_t n = 0;
+  for (std::size_t pos = text.find(needle); pos != std::string::npos; pos = text.find(needle, pos + 1)) ++n;
+  return n;
+}
+
+TEST(DatasetJsonCalibration, ReadsEveryKey) {
+  const DatasetInfo info = parse_dataset_info(kCalibratedJson);
+  const GyroCalibration& c = info.gyro.calibration;
+  EXPECT_EQ(c.scale_factor, Eigen::Vector3d(3e-4, -2e-4, 2.5e-4));
+  Eigen::Matrix3d m;
+  m << 0, 5e-5, -3e-5, 8e-5, 0, 1e-4, -6e-5, 4e-5, 0;
+  EXPECT_EQ(c.misalignment, m);
+  EXPECT_EQ(info.gyro.calibration_prior.sigma_scale_factor, 5e-4);
+  EXPECT_EQ(info.gyro.calibration_prior.sigma_misalignment, 2e-4);
+  ASSERT_EQ(info.trackers.size(), 2u);
+  EXPECT_EQ(info.trackers[0].latency, 0.02);
+  EXPECT_EQ(info.trackers[0].calibration_prior.sigma_alignment, 1e-4);
+  EXPECT_EQ(info.trackers[0].calibration_prior.sigma_latency, 0.01);
+  EXPECT_EQ(info.trackers[1].latency, -0.05);
+  // st2 gives no prior: the defaults (0.1 deg, 0.1 s).
+  EXPECT_NEAR(info.trackers[1].calibration_prior.sigma_alignment, 0.1 * 3.14159265358979 / 180.0, 1e-15);
+  EXPECT_EQ(info.trackers[1].calibration_prior.sigma_latency, 0.1);
+  // The specification's example declares nothing: an ideal gyro, no latency, default priors.
+  const DatasetInfo plain = parse_dataset_info(kExampleJson);
+  EXPECT_EQ(plain.gyro.calibration.scale_factor, Eigen::Vector3d::Zero());
+  EXPECT_EQ(plain.gyro.calibration.misalignment, Eigen::Matrix3d::Zero());
+  EXPECT_EQ(plain.gyro.calibration_prior.sigma_scale_factor, 1e-3);
+  EXPECT_EQ(plain.gyro.calibration_prior.sigma_misalignment, 1e-3);
+  EXPECT_EQ(plain.trackers[0].latency, 0.0);
+  EXPECT_EQ(plain.trackers[0].calibration_prior.sigma_latency, 0.1);
+  // Limits are inclusive, and a −0 on the diagonal is a zero.
+  const DatasetInfo edge = parse_dataset_info(
+      replaced(replaced(replaced(kCalibratedJson, "[3e-4, -2e-4, 2.5e-4]", "[0.1, -0.1, 0]"), "[0, 5e-5, -3e-5]",
+                        "[-0.0, 0.1, -0.1]"),
+               "\"latency\": 0.02", "\"latency\": -10"));
+  EXPECT_EQ(edge.gyro.calibration.scale_factor, Eigen::Vector3d(0.1, -0.1, 0));
+  EXPECT_EQ(edge.gyro.calibration.misalignment(0, 2), -0.1);
+  EXPECT_EQ(edge.trackers[0].latency, -10.0);
+}
+
+TEST(DatasetJsonCalibration, FormatThenParseIsExactAndWritesOnlyWhatIsSet) {
+  // Nothing declared: not one calibration key is written, and the text is what it was before the
+  // keys existed (the specification's example read and written back).
+  const std::string plain = format_dataset_info(example_info());
+  for (const char* key : kCalibrationKeys) EXPECT_EQ(plain.find(key), std::string::npos) << key;
+  EXPECT_EQ(format_dataset_info(parse_dataset_info(plain)), plain);
+
+  // Every key set, with values that need all 17 digits: read back bit for bit.
+  DatasetInfo info = example_info();
+  Rng rng(13);
+  for (int i = 0; i < 3; ++i) info.gyro.calibration.scale_factor[i] = rng.uniform(-0.1, 0.1);
+  for (int i = 0; i < 3; ++i) {
+    for (int j = 0; j < 3; ++j) info.gyro.calibration.misalignment(i, j) = i == j ? 0.0 : rng.uniform(-0.1, 0.1);
+  }
+  info.gyro.calibration_prior.sigma_scale_factor = (0.1 + 0.2) * 1e-4;
+  info.gyro.calibration_prior.sigma_misalignment = rng.uniform(1e-6, 1e-3);
+  info.trackers[0].latency = rng.uniform(-1.0, 1.0);
+  info.trackers[0].calibration_prior.sigma_alignment = rng.uniform(1e-6, 1e-3);
+  info.trackers[1].calibration_prior.sigma_latency = rng.uniform(1e-3, 1.0);
+  const std::string text = format_dataset_info(info);
+  const DatasetInfo back = parse_dataset_info(text);
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_EQ(bits(back.gyro.calibration.scale_factor[i]), bits(info.gyro.calibration.scale_factor[i])) << i;
+    for (int j = 0; j < 3; ++j) {
+      EXPECT_EQ(bits(back.gyro.calibration.misalignment(i, j)), bits(info.gyro.calibration.misalignment(i, j))) << i << j;
+    }
+  }
+  EXPECT_EQ(bits(back.gyro.calibration_prior.sigma_scale_factor), bits(info.gyro.calibration_prior.sigma_scale_factor));
+  EXPECT_EQ(bits(back.gyro.calibration_prior.sigma_misalignment), bits(info.gyro.calibration_prior.sigma_misalignment));
+  EXPECT_EQ(bits(back.trackers[0].latency), bits(info.trackers[0].latency));
+  EXPECT_EQ(back.trackers[1].latency, 0.0);
+  EXPECT_EQ(bits(back.trackers[0].calibration_prior.sigma_alignment),
+            bits(info.trackers[0].calibration_prior.sigma_alignment));
+  EXPECT_EQ(back.trackers[0].calibration_prior.sigma_latency, 0.1);
+  EXPECT_EQ(bits(back.trackers[1].calibration_prior.sigma_latency), bits(info.trackers[1].calibration_prior.sigma_latency));
+  EXPECT_EQ(format_dataset_info(back), text);
+  // Each key appears only where it was set: one latency, one sigma_alignment, one sigma_latency.
+  EXPECT_EQ(occurrences(text, "\"latency\""), 1u);
+  EXPECT_EQ(occurrences(text, "\"sigma_alignment\""), 1u);
+  EXPECT_EQ(occurrences(text, "\"sigma_latency\""), 1u);
+  // A scale factor alone writes no misalignment, and the other way round.
+  DatasetInfo only_sf = example_info();
+  only_sf.gyro.calibration.scale_factor.y() = 1e-4;
+  const std::string sf_text = format_dataset_info(only_sf);
+  EXPECT_NE(sf_text.find("\"scale_factor\""), std::string::npos);
+  EXPECT_EQ(sf_text.find("\"misalignment\""), std::string::npos);
+  EXPECT_EQ(parse_dataset_info(sf_text).gyro.calibration.scale_factor, Eigen::Vector3d(0, 1e-4, 0));
+  DatasetInfo only_m = example_info();
+  only_m.gyro.calibration.misalignment(2, 1) = -3e-5;
+  const std::string m_text = format_dataset_info(only_m);
+  EXPECT_EQ(m_text.find("\"scale_factor\""), std::string::npos);
+  EXPECT_EQ(parse_dataset_info(m_text).gyro.calibration.misalignment, only_m.gyro.calibration.misalignment);
+
+  // The writer refuses what the reader rejects.
+  auto refused = [](DatasetInfo bad) {
+    try {
+      (void)format_dataset_info(bad);
+    } catch (const std::invalid_argument&) {
+      return true;
+    }
+    return false;
+  };
+  DatasetInfo bad = info;
+  bad.gyro.calibration.misalignment(1, 1) = 1e-6;
+  EXPECT_TRUE(refused(bad));
+  bad = info;
+  bad.gyro.calibration.scale_factor.z() = 0.2;
+  EXPECT_TRUE(refused(bad));
+  bad = info;
+  bad.gyro.calibration.misalignment(0, 1) = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_TRUE(refused(bad));
+  bad = info;
+  bad.trackers[1].latency = std::numeric_limits<double>::infinity();
+  EXPECT_TRUE(refused(bad));
+  bad = info;
+  bad.trackers[1].latency = 10.5;
+  EXPECT_TRUE(refused(bad));
+  bad = info;
+  bad.gyro.calibration_prior.sigma_misalignment = 0.0;
+  EXPECT_TRUE(refused(bad));
+  bad = info;
+  bad.trackers[0].calibration_prior.sigma_alignment = -1e-4;
+  EXPECT_TRUE(refused(bad));
+  bad = info;
+  bad.trackers[0].calibration_prior.sigma_latency = 1e-300;
+  EXPECT_TRUE(refused(bad));
+}
+
+TEST(DatasetJsonCalibration, BadValuesNameTheLine) {
+  const std::string j = kCalibratedJson;
+  ASSERT_NO_THROW((void)parse_dataset_info(j));
+  auto fails = [](const std::string& text, const std::string& prefix, const std::string& needle) {
+    return FailsWith([&] { (void)parse_dataset_info(text); }, prefix, needle);
+  };
+  // gyro.scale_factor: shape, type, range.
+  EXPECT_TRUE(fails(replaced(j, "[3e-4, -2e-4, 2.5e-4]", "[3e-4, -2e-4]"), "dataset.json:10: ",
+                    "gyro.scale_factor: expected an array of 3 numbers, found 2 values"));
+  EXPECT_TRUE(fails(replaced(j, "[3e-4, -2e-4, 2.5e-4]", "[3e-4, -2e-4, 2.5e-4, 0]"), "dataset.json:10: ",
+                    "found 4 values"));
+  EXPECT_TRUE(fails(replaced(j, "[3e-4, -2e-4, 2.5e-4]", "3e-4"), "dataset.json:10: ",
+                    "gyro.scale_factor: expected an array of 3 numbers, found a number"));
+  EXPECT_TRUE(fails(replaced(j, "[3e-4, -2e-4, 2.5e-4]", "[3e-4, \"-2e-4\", 2.5e-4]"), "dataset.json:10: ",
+                    "gyro.scale_factor[1]: expected a number, found a string"));
+  EXPECT_TRUE(fails(replaced(j, "[3e-4, -2e-4, 2.5e-4]", "[3e-4, null, 2.5e-4]"), "dataset.json:10: ",
+                    "gyro.scale_factor[1]: expected a number, found null"));
+  EXPECT_TRUE(fails(replaced(j, "[3e-4, -2e-4, 2.5e-4]", "[0.2, -2e-4, 2.5e-4]"), "dataset.json:10: ",
+                    "gyro.scale_factor[0]: must be in [-0.1, 0.1] (a scale-factor error of at most 10%), found 0.2"));
+  EXPECT_TRUE(fails(replaced(j, "[3e-4, -2e-4, 2.5e-4]", "[3e-4, -2e-4, -0.1000001]"), "dataset.json:10: ",
+                    "gyro.scale_factor[2]: must be in [-0.1, 0.1]"));
+  // A non-finite value cannot be written in JSON: a number beyond a double is invalid JSON.
+  EXPECT_TRUE(fails(replaced(j, "[3e-4, -2e-4, 2.5e-4]", "[3e-4, 1e999, 2.5e-4]"), "dataset.json:10: ", "invalid JSON"));
+  // gyro.misalignment: the diagonal, the range, the shape.
+  EXPECT_TRUE(fails(replaced(j, "[8e-5, 0, 1e-4]", "[8e-5, 1e-6, 1e-4]"), "dataset.json:13: ",
+                    "gyro.misalignment[1][1]: the diagonal must be 0 (the diagonal of K is gyro.scale_factor), found 1e-06"));
+  EXPECT_TRUE(fails(replaced(j, "[-6e-5, 4e-5, 0]", "[-6e-5, 4e-5, -2e-4]"), "dataset.json:14: ",
+                    "gyro.misalignment[2][2]: the diagonal must be 0"));
+  EXPECT_TRUE(fails(replaced(j, "[-6e-5, 4e-5, 0]", "[-0.2, 4e-5, 0]"), "dataset.json:14: ",
+                    "gyro.misalignment[2][0]: must be in [-0.1, 0.1] (a misalignment of at most 0.1 rad), found -0.2"));
+  EXPECT_TRUE(fails(replaced(j, "[0, 5e-5, -3e-5]", "[0, 5e-5]"), "dataset.json:12: ",
+                    "gyro.misalignment[0]: expected a row of 3 numbers, found 2 values"));
+  EXPECT_TRUE(fails(replaced(j, "[0, 5e-5, -3e-5]", "5e-5"), "dataset.json:12: ",
+                    "gyro.misalignment[0]: expected a row of 3 numbers, found a number"));
+  EXPECT_TRUE(fails(replaced(j, ",\n      [-6e-5, 4e-5, 0]", ""), "dataset.json:11: ",
+                    "gyro.misalignment: expected 3 rows of 3 numbers [[0, m_xy, m_xz], [m_yx, 0, m_yz], [m_zx, m_zy, 0]], "
+                    "found 2 rows"));
+  EXPECT_TRUE(fails(replaced(j, "[0, 5e-5, -3e-5]", "[\"0\", 5e-5, -3e-5]"), "dataset.json:12: ",
+                    "gyro.misalignment[0][0]: expected a number, found a string"));
+  EXPECT_TRUE(fails(replaced(j, "[0, 5e-5, -3e-5]", "[0, true, -3e-5]"), "dataset.json:12: ",
+                    "gyro.misalignment[0][1]: expected a number, found a boolean"));
+  EXPECT_TRUE(fails(replaced(j, "[\n      [0, 5e-5, -3e-5],\n      [8e-5, 0, 1e-4],\n      [-6e-5, 4e-5, 0]\n    ]", "\"none\""),
+                    "dataset.json:11: ", "gyro.misalignment: expected 3 rows of 3 numbers"));
+  // The prior sigmas of K.
+  EXPECT_TRUE(fails(replaced(j, "\"sigma_scale_factor\": 5e-4", "\"sigma_scale_factor\": 0"), "dataset.json:16: ",
+                    "gyro.sigma_scale_factor: must be in [1e-09, 0.1] (1 ppb to 10%), found 0"));
+  EXPECT_TRUE(fails(replaced(j, "\"sigma_scale_factor\": 5e-4", "\"sigma_scale_factor\": -5e-4"), "dataset.json:16: ",
+                    "found -0.0005"));
+  EXPECT_TRUE(fails(replaced(j, "\"sigma_misalignment\": 2e-4", "\"sigma_misalignment\": 0.5"), "dataset.json:17: ",
+                    "gyro.sigma_misalignment: must be in [1e-09, 0.1]"));
+  EXPECT_TRUE(fails(replaced(j, "\"sigma_misalignment\": 2e-4", "\"sigma_misalignment\": [2e-4]"), "dataset.json:17: ",
+                    "gyro.sigma_misalignment: expected a number, found an array"));
+  // Tracker latency and its priors.
+  EXPECT_TRUE(fails(replaced(j, "\"latency\": 0.02", "\"latency\": 11"), "dataset.json:21: ",
+                    "star_trackers[0].latency: must be in [-10, 10] s (the time tag minus the true mid-exposure time), found 11"));
+  EXPECT_TRUE(fails(replaced(j, "\"latency\": -0.05", "\"latency\": -10.5"), "dataset.json:23: ",
+                    "star_trackers[1].latency: must be in [-10, 10] s"));
+  EXPECT_TRUE(fails(replaced(j, "\"latency\": 0.02", "\"latency\": \"20 ms\""), "dataset.json:21: ",
+                    "star_trackers[0].latency: expected a number, found a string"));
+  EXPECT_TRUE(fails(replaced(j, "\"latency\": -0.05", "\"latency\": 1e400"), "dataset.json:23: ", "invalid JSON"));
+  EXPECT_TRUE(fails(replaced(j, "\"sigma_alignment\": 1e-4", "\"sigma_alignment\": 0"), "dataset.json:21: ",
+                    "star_trackers[0].sigma_alignment: must be in [1e-10, 0.1] rad (20 microarcseconds to 5.7 deg), found 0"));
+  EXPECT_TRUE(fails(replaced(j, "\"sigma_alignment\": 1e-4", "\"sigma_alignment\": 0.2"), "dataset.json:21: ",
+                    "found 0.2"));
+  EXPECT_TRUE(fails(replaced(j, "\"sigma_latency\": 0.01", "\"sigma_latency\": 0"), "dataset.json:21: ",
+                    "star_trackers[0].sigma_latency: must be in [1e-09, 10] s (1 ns to 10 s), found 0"));
+  EXPECT_TRUE(fails(replaced(j, "\"sigma_latency\": 0.01", "\"sigma_latency\": 20"), "dataset.json:21: ", "found 20"));
+  EXPECT_TRUE(fails(replaced(j, "\"sigma_latency\": 0.01", "\"sigma_latency\": {}"), "dataset.json:21: ",
+                    "expected a number, found an object"));
+  // Duplicates, at the line of the repeated key.
+  EXPECT_TRUE(fails(replaced(j, "      \"latency\": -0.05 }", "      \"latency\": -0.05,\n \"latency\": 0 }"),
+                    "dataset.json:24: ", "duplicate key \"latency\""));
+  EXPECT_TRUE(fails(replaced(j, "    \"sigma_misalignment\": 2e-4\n", "    \"sigma_misalignment\": 2e-4,\n    \"scale_factor\": [0, 0, 0]\n"),
+                    "dataset.json:18: ", "duplicate key \"scale_factor\""));
+}
+
 TEST(DatasetJson, BadJsonNamesTheLine) {
   const std::string j = kExampleJson;
   auto fails = [](const std::string& text, const std::string& prefix, const std::string& needle) {

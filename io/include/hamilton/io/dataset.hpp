@@ -72,6 +72,26 @@ inline constexpr double kMaxBiasSigma = 1.0;
 /// gyro's range): a larger value is a corrupted row, reported with its line.
 inline constexpr double kMaxGyroRate = 100.0;
 
+/// Ranges of the sensor calibration keys (estimation/calibration.hpp; docs/dataset-format.md,
+/// "Sensor calibration"), checked by the reader with the line of the value and by the writer:
+///   gyro `scale_factor` and the off-diagonal of `misalignment`: |element| ≤ 0.1 (a 10% error,
+///     far beyond any gyro; it keeps I + K strictly diagonally dominant, hence invertible); the
+///     diagonal of `misalignment` exactly 0 (it is the scale factor's);
+///   tracker `latency`: |latency| ≤ 10 s;
+///   prior σ of K (`sigma_scale_factor`, `sigma_misalignment`): [1e-9, 0.1] (1 ppb … 10%);
+///   prior σ of a tracker's alignment (`sigma_alignment`): [1e-10, 0.1] rad (as a star σ);
+///   prior σ of a latency (`sigma_latency`): [1e-9, 10] s.
+/// The lower σ bounds keep σ² a normal double (a prior that tight says "known": declare the value).
+inline constexpr double kMaxScaleFactor = 0.1;
+inline constexpr double kMaxMisalignment = 0.1;
+inline constexpr double kMaxLatency = 10.0;
+inline constexpr double kMinSigmaCalibrationK = 1e-9;
+inline constexpr double kMaxSigmaCalibrationK = 0.1;
+inline constexpr double kMinSigmaAlignment = 1e-10;
+inline constexpr double kMaxSigmaAlignment = 0.1;
+inline constexpr double kMinSigmaLatency = 1e-9;
+inline constexpr double kMaxSigmaLatency = 10.0;
+
 /// Largest dataset.json accepted, in bytes, and deepest nesting of its arrays and objects.
 inline constexpr std::size_t kMaxJsonBytes = 16 * 1024 * 1024;
 inline constexpr std::size_t kMaxJsonDepth = 64;
@@ -98,9 +118,12 @@ struct DatasetInfo {
 /// (the format is extended by adding optional keys); duplicate keys are errors. Rules:
 ///   "format" = kDatasetFormat (checked first); "name", "epoch" (form above), "reference_frame"
 ///   (non-empty) strings; "gyro": {"file", "arw", "rrw", optional "q_body_sensor", optional
-///   "bias_sigma"} (ranges above); "star_trackers": non-empty array of {"id" (a valid CSV text
-///   field, unique), "q_body_sensor", "sigma" (range above)}; "stars": {"file"}; optional
-///   "truth": {"file"}.
+///   "bias_sigma", optional calibration "scale_factor" ([3 numbers]), "misalignment" (3 rows of 3
+///   numbers, zero diagonal), "sigma_scale_factor", "sigma_misalignment"} (ranges above);
+///   "star_trackers": non-empty array of {"id" (a valid CSV text field, unique), "q_body_sensor",
+///   "sigma", optional "latency", "sigma_alignment", "sigma_latency"} (ranges above); "stars":
+///   {"file"}; optional "truth": {"file"}. An absent calibration key leaves the default of
+///   GyroModel / StarTracker (zero K and latency, the default prior σ).
 ///   Quaternions are arrays [x, y, z, w] with |‖q‖ − 1| ≤ kQuaternionNormTolerance. File names are
 ///   plain names (no directory part), distinct, not "dataset.json". Errors carry the line of the
 ///   offending value (of the enclosing object for a missing key; of the syntax error for bad JSON).
@@ -111,7 +134,10 @@ DatasetInfo parse_dataset_info(std::string_view json_text, const std::string& fi
 DatasetInfo read_dataset_info(const std::filesystem::path& dir);
 
 /// The dataset.json text for `info` (keys in the order of the format description; numbers in
-/// shortest round-trip form). Throws std::invalid_argument when `info` breaks a rule above.
+/// shortest round-trip form). The calibration keys are written only when they differ from their
+/// defaults (a non-zero scale_factor, misalignment or latency; a prior σ other than the default),
+/// so a dataset without calibration is written exactly as before they existed. Throws
+/// std::invalid_argument when `info` breaks a rule above.
 std::string format_dataset_info(const DatasetInfo& info);
 
 /// Writes DIR/dataset.json atomically. Throws std::invalid_argument for an invalid `info`.
