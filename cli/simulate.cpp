@@ -59,7 +59,8 @@ int check_output_dir(const SimulateOptions& o) {
   }
   std::vector<io::RunPath> outputs;
   for (const char* name :
-       {"false_stars.csv", "outages.csv", "simulation.json", "gyro.csv", "stars.csv", "truth.csv", "dataset.json"}) {
+       {"false_stars.csv", "outages.csv", "simulation.json", "calibration_truth.json", "gyro.csv", "stars.csv",
+        "truth.csv", "dataset.json"}) {
     outputs.push_back({"the output", dir / name});
   }
   for (const io::RunPath& out : outputs) {
@@ -159,8 +160,9 @@ void add_simulate(CLI::App& app, Registry& registry) {
       "  hamilton simulate default --out run1 --seed 7\n"
       "  hamilton simulate default --print-scenario > my.json   # edit, then:\n"
       "  hamilton simulate my.json --out run2\n\n"
-      "Writes dataset.json, gyro.csv, stars.csv, truth.csv, plus false_stars.csv, outages.csv and\n"
-      "simulation.json (docs/simulator.md). Exit codes: 0 success, 1 bad input or failure, 2 bad usage.");
+      "Writes dataset.json, gyro.csv, stars.csv, truth.csv, plus false_stars.csv, outages.csv,\n"
+      "simulation.json and calibration_truth.json (docs/simulator.md). Exit codes: 0 success,\n"
+      "1 bad input or failure, 2 bad usage.");
   registry[sub] = [opts] { return run_simulate(*opts); };
 }
 

@@ -318,7 +318,32 @@ SimulatedDataset simulate(const Scenario& sc, const sky::Catalog& catalog, std::
   info.gyro.arw = sc.gyro.arw;
   info.gyro.rrw = sc.gyro.rrw;
   if (sc.gyro.bias_sigma > 0.0) info.gyro.bias_sigma = sc.gyro.bias_sigma;
-  for (const TrackerSimulation& t : sc.trackers) info.trackers.push_back(StarTracker{t.id, t.q_B_S, t.sigma});
+
+  // The true calibration, and what dataset.json declares of it (Scenario::declare_calibration).
+  CalibrationTruth& cal = out.calibration;
+  cal.gyro.scale_factor = sc.gyro.scale_factor;
+  cal.gyro.misalignment = sc.gyro.misalignment;
+  cal.gyro_declared = sc.declare_calibration.value_or(false);
+  if (cal.gyro_declared) info.gyro.calibration = cal.gyro;
+  // The mounting each tracker flies. An exactly zero error keeps the nominal quaternion itself:
+  // q ⊗ Exp(0) renormalized may differ from q in the last bit, and scenarios without alignment
+  // errors must give the files they gave before the errors existed.
+  std::vector<Quaternion> q_B_S_true;
+  for (const TrackerSimulation& t : sc.trackers) {
+    TrackerCalibrationTruth tc;
+    tc.id = t.id;
+    tc.alignment_S = t.alignment_error;
+    tc.latency = t.latency;
+    tc.q_B_S_nominal = t.q_B_S;
+    tc.q_B_S = (t.alignment_error.array() == 0.0).all() ? t.q_B_S : calibrated_mounting(t.q_B_S, t.alignment_error);
+    tc.alignment_declared = sc.declare_calibration.value_or(false);
+    tc.latency_declared = sc.declare_calibration.value_or(true);
+    q_B_S_true.push_back(tc.q_B_S);
+    StarTracker declared{t.id, tc.alignment_declared ? tc.q_B_S : t.q_B_S, t.sigma};
+    if (tc.latency_declared) declared.latency = t.latency;
+    info.trackers.push_back(std::move(declared));
+    cal.trackers.push_back(std::move(tc));
+  }
   info.truth_file = "truth.csv";
 
   // --- gyro and truth at the gyro times ---
@@ -348,8 +373,9 @@ SimulatedDataset simulate(const Scenario& sc, const sky::Catalog& catalog, std::
 
   // --- star trackers ---
   struct Slot {
-    double t;
+    double t;    // true mid-exposure time
     std::size_t tracker;
+    double tag;  // the t written: t + latency
   };
   std::vector<Slot> slots;
   for (std::size_t i = 0; i < sc.trackers.size(); ++i) {
@@ -357,10 +383,13 @@ SimulatedDataset simulate(const Scenario& sc, const sky::Catalog& catalog, std::
     for (std::size_t j = 0;; ++j) {
       const double t = tr.time_offset + static_cast<double>(j) / tr.rate_hz;
       if (t > sc.duration) break;
-      slots.push_back({t, i});
+      slots.push_back({t, i, tagged_time(t, tr.latency)});
     }
   }
-  std::stable_sort(slots.begin(), slots.end(), [](const Slot& a, const Slot& b) { return a.t < b.t; });
+  // In the order of the tags, because stars.csv is: trackers of different latencies may swap
+  // exposures that are closer in true time than their latency difference. With no latency the
+  // tags are the true times and the order is the one before latencies existed.
+  std::stable_sort(slots.begin(), slots.end(), [](const Slot& a, const Slot& b) { return a.tag < b.tag; });
 
   std::vector<std::mt19937_64> rngs;
   for (std::size_t i = 0; i < sc.trackers.size(); ++i) rngs.push_back(stream(seed, static_cast<std::uint32_t>(i + 1)));
@@ -374,7 +403,8 @@ SimulatedDataset simulate(const Scenario& sc, const sky::Catalog& catalog, std::
     const TrackerSimulation& tr = sc.trackers[slot.tracker];
     std::mt19937_64& rng = rngs[slot.tracker];
     const TruthState st = truth.at(slot.t);
-    const Quaternion q_I_S = (st.q_I_B * tr.q_B_S).normalized();
+    const Quaternion& q_B_S = q_B_S_true[slot.tracker];
+    const Quaternion q_I_S = (st.q_I_B * q_B_S).normalized();
     const Eigen::Vector3d boresight_I = rotate(q_I_S, Eigen::Vector3d::UnitZ().eval());
     const OrbitState orbit = orbit_state(sc.orbit, slot.t);
     const sky::JulianDate jd = at_offset(jd0, slot.t);
@@ -383,7 +413,7 @@ SimulatedDataset simulate(const Scenario& sc, const sky::Catalog& catalog, std::
     const Eigen::Vector3d sun_I = sun_from_earth_m(jd) - orbit.r_I;
 
     ExposureRecord rec;
-    rec.t = slot.t;
+    rec.t = slot.tag;
     rec.tracker = slot.tracker;
     rec.sun_angle = angle_between(boresight_I, sun_I);
     rec.earth_limb_angle = angle_between(boresight_I, earth_I) - earth_radius_angle;
@@ -399,7 +429,7 @@ SimulatedDataset simulate(const Scenario& sc, const sky::Catalog& catalog, std::
       query.max_magnitude = tr.max_magnitude;
       catalog.query_cone(query, candidates);
       StarExposure exposure;
-      exposure.t = slot.t;
+      exposure.t = slot.tag;
       exposure.tracker = slot.tracker;
       const double jd_single = jd.jd1 + jd.jd2;
       const double cos_fov = std::cos(tr.fov_half_angle);
@@ -407,7 +437,7 @@ SimulatedDataset simulate(const Scenario& sc, const sky::Catalog& catalog, std::
         if (exposure.stars.size() >= tr.max_stars) break;
         const sky::CatalogStar& cs = stars[idx];
         const Eigen::Vector3d r_I = sky::catalog_direction_at_epoch(cs, jd_single);
-        const Eigen::Vector3d b_true = predict_star(st.q_I_B, tr.q_B_S, r_I);
+        const Eigen::Vector3d b_true = predict_star(st.q_I_B, q_B_S, r_I);
         if (!(b_true.z() >= cos_fov)) continue;                           // outside the field
         if (angle_between(r_I, earth_I) < earth_radius_angle) continue;  // behind the Earth
         StarObservation obs;
@@ -448,6 +478,37 @@ SimulatedDataset simulate(const Scenario& sc, const sky::Catalog& catalog, std::
 
 namespace {
 
+nlohmann::ordered_json vec_json(const Eigen::Vector3d& v) { return nlohmann::ordered_json::array({v.x(), v.y(), v.z()}); }
+nlohmann::ordered_json mat_json(const Eigen::Matrix3d& m) {
+  nlohmann::ordered_json rows = nlohmann::ordered_json::array();
+  for (Eigen::Index i = 0; i < 3; ++i) rows.push_back(vec_json(m.row(i).transpose()));
+  return rows;
+}
+nlohmann::ordered_json quat_json(const Quaternion& q) { return nlohmann::ordered_json::array({q.x(), q.y(), q.z(), q.w()}); }
+
+// calibration_truth.json (docs/simulator.md, "calibration_truth.json").
+std::string calibration_truth_json(const CalibrationTruth& c) {
+  nlohmann::ordered_json j;
+  j["format"] = "hamilton-calibration-truth/1";
+  j["reference_tracker"] = c.trackers.empty() ? nlohmann::ordered_json() : nlohmann::ordered_json(c.trackers.front().id);
+  j["gyro"] = {{"declared", c.gyro_declared},
+               {"K", mat_json(c.gyro.K())},
+               {"scale_factor", vec_json(c.gyro.scale_factor)},
+               {"misalignment", mat_json(c.gyro.misalignment)}};
+  nlohmann::ordered_json trackers = nlohmann::ordered_json::array();
+  for (const TrackerCalibrationTruth& t : c.trackers) {
+    trackers.push_back({{"id", t.id},
+                        {"alignment", vec_json(t.alignment_S)},
+                        {"latency", t.latency},
+                        {"q_body_sensor", quat_json(t.q_B_S)},
+                        {"q_body_sensor_nominal", quat_json(t.q_B_S_nominal)},
+                        {"alignment_declared", t.alignment_declared},
+                        {"latency_declared", t.latency_declared}});
+  }
+  j["star_trackers"] = std::move(trackers);
+  return j.dump(2) + "\n";
+}
+
 const char* reason_name(ExposureStatus s) {
   switch (s) {
     case ExposureStatus::sun_excluded:
@@ -472,7 +533,7 @@ void write_simulation(const std::filesystem::path& dir, const Scenario& scenario
   std::filesystem::create_directories(dir);
   const std::vector<StarTracker>& trackers = data.info.trackers;
 
-  // One set for all seven files: nothing is published until every one is complete, and
+  // One set for all eight files: nothing is published until every one is complete, and
   // dataset.json, staged last by stage_dataset, is published last.
   io::OutputSet outputs;
   io::AtomicFile& false_file = outputs.stage(dir / "false_stars.csv");
@@ -535,6 +596,10 @@ void write_simulation(const std::filesystem::path& dir, const Scenario& scenario
     j["star_trackers"] = per;
     summary_file.stream() << j.dump(2) << '\n';
   }
+
+  // Written for every run, zero or not: a file written only for some runs would survive, stale,
+  // beside the data of a later run in the same directory.
+  outputs.stage(dir / "calibration_truth.json").stream() << calibration_truth_json(data.calibration);
 
   io::stage_dataset(outputs, dir, data.info, data.gyro, data.exposures, std::span<const AttitudeSample>(data.truth));
   outputs.commit_all();

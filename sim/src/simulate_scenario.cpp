@@ -126,6 +126,21 @@ void validate_scenario(const Scenario& s) {
     if (!(t.false_star_fraction >= 0.0 && t.false_star_fraction < 1.0)) invalid(f + ".false_star_fraction", "must be in [0, 1)");
     if (!(t.sun_exclusion >= 0.0 && t.sun_exclusion <= std::numbers::pi)) invalid(f + ".sun_exclusion", "must be in [0, 180] deg");
     if (!(t.earth_exclusion >= 0.0 && t.earth_exclusion <= std::numbers::pi)) invalid(f + ".earth_exclusion", "must be in [0, 180] deg");
+    if (!(std::abs(t.latency) <= io::kMaxLatency)) invalid(f + ".latency", fmt::format("must be finite, within +-{} s", io::kMaxLatency));
+    if (!(t.alignment_error.cwiseAbs().maxCoeff() <= kMaxAlignmentError)) {
+      invalid(f + ".alignment_error", "must be finite, each component within +-3600 arcsec (1 deg)");
+    }
+  }
+  // Declared values must be ones dataset.json can hold.
+  if (s.declare_calibration.value_or(false)) {
+    if (!(g.scale_factor.cwiseAbs().maxCoeff() <= io::kMaxScaleFactor)) {
+      invalid("gyro.scale_factor", fmt::format("must be within +-{} when declare_calibration is true (dataset.json's range)",
+                                               io::kMaxScaleFactor));
+    }
+    if (!(g.misalignment.cwiseAbs().maxCoeff() <= io::kMaxMisalignment)) {
+      invalid("gyro.misalignment", fmt::format("must be within +-{} when declare_calibration is true (dataset.json's range)",
+                                               io::kMaxMisalignment));
+    }
   }
 }
 
@@ -297,6 +312,68 @@ Scenario make_full_day() {
   return s;
 }
 
+// The sensors of the calibration scenarios: every calibration parameter has an error that
+// dataset.json does not declare (declare_calibration false), sized like a good gyro and tracker
+// pair after ground calibration: scale factors of a few hundred ppm, misalignments of 30–100 µrad,
+// a 50″ mounting error of the second tracker (the first is the reference) and latencies of 20 and
+// 50 ms. Two trackers 90° apart. The orbit is geostationary, where the Earth's disc is 8.7° in
+// radius: motion about every axis in LEO would point each tracker at the Earth (68° in radius at
+// 500 km) half of the time.
+void add_calibration_sensors(Scenario& s) {
+  s.orbit = OrbitModel{};
+  s.orbit.altitude_m = 35786e3;
+  s.orbit.inclination_rad = 0.0;
+  s.gyro = standard_gyro(10.0);
+  s.gyro.scale_factor = Eigen::Vector3d(300e-6, -200e-6, 250e-6);
+  s.gyro.misalignment << 0.0, 50e-6, -30e-6,
+                         80e-6, 0.0, 100e-6,
+                         -60e-6, 40e-6, 0.0;
+  TrackerSimulation st1 = standard_tracker("st1", from_axis_angle(Eigen::Vector3d::UnitX().eval(), 20.0 * kDeg), 1.0);
+  st1.latency = 0.020;
+  // Boresight near +x_B (a rotation of about 90° about y_B).
+  TrackerSimulation st2 = standard_tracker("st2", from_axis_angle(Eigen::Vector3d(0.1, 1.0, 0.0), 90.0 * kDeg), 1.0);
+  st2.time_offset = 0.5;
+  st2.latency = 0.050;
+  st2.alignment_error = Eigen::Vector3d(24.0, -32.0, 30.0) * kArcsec;  // |δ| = 50″
+  s.trackers = {st1, st2};
+  s.declare_calibration = false;
+}
+
+Scenario make_calibration() {
+  // Agile motion about every axis, which makes every parameter observable: K multiplies the rate
+  // (each column of K needs a rate about its axis, of both signs to tell it from the bias), a
+  // latency looks like an attitude error of rate × latency, and an alignment error is fixed in
+  // the tracker whatever the motion. 30 rest-to-rest slews of 60° in 200 s (peak rate 0.6°/s)
+  // about ±x, ±y, ±z in turn, each followed by a 40 s hold.
+  Scenario s;
+  s.name = "calibration";
+  s.duration = 7200.0;
+  s.attitude.kind = MotionKind::slews;
+  s.attitude.q0_I_B = from_axis_angle(Eigen::Vector3d(0.3, -0.5, 0.8), 0.9);
+  const Eigen::Vector3d axes[] = {Eigen::Vector3d::UnitX(),  Eigen::Vector3d::UnitY(),  Eigen::Vector3d::UnitZ(),
+                                  -Eigen::Vector3d::UnitX(), -Eigen::Vector3d::UnitY(), -Eigen::Vector3d::UnitZ()};
+  for (int i = 0; i < 30; ++i) {
+    s.attitude.slews.push_back(Slew{20.0 + 240.0 * i, 200.0, axes[i % 6], 60.0 * kDeg});
+  }
+  add_calibration_sensors(s);
+  return s;
+}
+
+Scenario make_calibration_weak() {
+  // The calibration scenario's sensors and errors under a slow spin about z_B (0.05°/s, one turn
+  // in the 2 h): the rate about x and y is zero, so the first two columns of K are invisible, and
+  // the rate about z is constant, so K ω is a constant that the bias absorbs; a latency is then a
+  // constant rotation of the tracker about the spin axis, which an alignment error also is.
+  Scenario s;
+  s.name = "calibration-weak";
+  s.duration = 7200.0;
+  s.attitude.kind = MotionKind::spin;
+  s.attitude.q0_I_B = from_axis_angle(Eigen::Vector3d(0.3, -0.5, 0.8), 0.9);
+  s.attitude.omega_B = Eigen::Vector3d(0.0, 0.0, 0.05 * kDeg);
+  add_calibration_sensors(s);
+  return s;
+}
+
 constexpr Builtin kBuiltins[] = {
     {"default", "10 min LEO nadir pointing (dawn-dusk 500 km SSO), gyro 10 Hz, 2 trackers at 1 Hz; used by `hamilton demo`",
      make_default},
@@ -308,6 +385,13 @@ constexpr Builtin kBuiltins[] = {
     {"false-stars", "the default scenario with 5% false stars in both trackers", make_false_stars},
     {"full-day", "24 h nadir pointing, gyro 10 Hz, 1 tracker at 1 Hz with at most 5 stars (the scale case)",
      make_full_day},
+    {"calibration",
+     "2 h of 0.6 deg/s slews about every axis in GEO, 2 trackers; undeclared gyro scale factor and misalignment, tracker "
+     "latencies (20, 50 ms) and a 50 arcsec mounting error (calibration_truth.json)",
+     make_calibration},
+    {"calibration-weak",
+     "2 h slow spin (0.05 deg/s about z) in GEO, the calibration scenario's errors: K and latency mostly unobservable",
+     make_calibration_weak},
 };
 
 const Builtin& find_builtin(std::string_view name) {
@@ -398,6 +482,10 @@ class Reader {
     }
     return x;
   }
+  bool boolean(const Node& n) const {
+    if (!n.v->is_boolean()) fail(n, "expected true or false");
+    return n.v->get<bool>();
+  }
   std::size_t count(const Node& n, std::size_t lo, std::size_t hi) const {
     if (!n.v->is_number_integer() || n.v->get<long long>() < static_cast<long long>(lo) ||
         n.v->get<long long>() > static_cast<long long>(hi)) {
@@ -437,7 +525,8 @@ class Reader {
 };
 
 Scenario read_document(const Reader& r, const Node& doc) {
-  r.only(doc, {"name", "epoch", "duration", "truth_substeps", "orbit", "attitude", "gyro", "star_trackers"});
+  r.only(doc, {"name", "epoch", "duration", "truth_substeps", "declare_calibration", "orbit", "attitude", "gyro",
+               "star_trackers"});
   Scenario s;
   s.trackers.clear();
   s.name = r.string(r.get(doc, "name"));
@@ -447,6 +536,8 @@ Scenario read_document(const Reader& r, const Node& doc) {
   }
   if (const auto n = r.find(doc, "duration")) s.duration = r.number_in(*n, 0.0, 1e9, true);
   if (const auto n = r.find(doc, "truth_substeps")) s.truth_substeps = r.count(*n, 1, 10000);
+  const std::optional<Node> declare = r.find(doc, "declare_calibration");
+  if (declare) s.declare_calibration = r.boolean(*declare);
 
   if (const auto o = r.find(doc, "orbit")) {
     r.only(*o, {"altitude_m", "inclination_deg", "raan_deg", "arg_latitude_deg"});
@@ -540,7 +631,8 @@ Scenario read_document(const Reader& r, const Node& doc) {
   for (std::size_t i = 0; i < trackers.v->size(); ++i) {
     const Node e = r.element(trackers, i);
     r.only(e, {"id", "q_body_sensor", "sigma_arcsec", "sigma_reference_magnitude", "fov_half_angle_deg", "max_magnitude",
-               "max_stars", "rate_hz", "time_offset", "false_star_fraction", "sun_exclusion_deg", "earth_exclusion_deg"});
+               "max_stars", "rate_hz", "time_offset", "false_star_fraction", "sun_exclusion_deg", "earth_exclusion_deg",
+               "latency", "alignment_error_arcsec"});
     TrackerSimulation t;
     const Node id = r.get(e, "id");
     t.id = r.string(id);
@@ -561,10 +653,29 @@ Scenario read_document(const Reader& r, const Node& doc) {
     if (const auto n = r.find(e, "false_star_fraction")) t.false_star_fraction = r.number_in(*n, 0.0, 1.0, false, true);
     if (const auto n = r.find(e, "sun_exclusion_deg")) t.sun_exclusion = r.number_in(*n, 0.0, 180.0) * kDeg;
     if (const auto n = r.find(e, "earth_exclusion_deg")) t.earth_exclusion = r.number_in(*n, 0.0, 180.0) * kDeg;
+    if (const auto n = r.find(e, "latency")) t.latency = r.number_in(*n, -io::kMaxLatency, io::kMaxLatency);
+    if (const auto n = r.find(e, "alignment_error_arcsec")) {
+      if (!n->v->is_array() || n->v->size() != 3) r.fail(*n, "expected an array of 3 numbers");
+      for (std::size_t k = 0; k < 3; ++k) {
+        t.alignment_error[static_cast<Eigen::Index>(k)] = r.number_in(r.element(*n, k), -3600.0, 3600.0) * kArcsec;
+      }
+    }
     s.trackers.push_back(std::move(t));
   }
   // Limits that involve several keys.
   if (s.duration * s.gyro.rate_hz > 5e8) r.fail(doc, "duration * gyro.rate_hz exceeds 5e8 samples");
+  if (s.declare_calibration.value_or(false)) {
+    // Declared values are written to dataset.json, which holds smaller ones than the simulator.
+    const std::optional<Node> g = r.find(doc, "gyro");
+    if (s.gyro.scale_factor.cwiseAbs().maxCoeff() > io::kMaxScaleFactor) {
+      r.fail(r.get(*g, "scale_factor"), fmt::format("must be within +-{} when declare_calibration is true (dataset.json's range)",
+                                                    io::kMaxScaleFactor));
+    }
+    if (s.gyro.misalignment.cwiseAbs().maxCoeff() > io::kMaxMisalignment) {
+      r.fail(r.get(*g, "misalignment"), fmt::format("must be within +-{} when declare_calibration is true (dataset.json's range)",
+                                                    io::kMaxMisalignment));
+    }
+  }
   for (std::size_t i = 0; i < s.trackers.size(); ++i) {
     if (s.duration * s.trackers[i].rate_hz > 1e8) r.fail(r.element(trackers, i), "duration * rate_hz exceeds 1e8 exposures");
   }
@@ -615,6 +726,9 @@ std::string format_scenario(const Scenario& s) {
   doc["epoch"] = s.epoch;
   doc["duration"] = s.duration;
   doc["truth_substeps"] = s.truth_substeps;
+  // The calibration keys only when set, so that the scenarios from before them are printed (and
+  // recorded in simulation.json) as they were.
+  if (s.declare_calibration) doc["declare_calibration"] = *s.declare_calibration;
   doc["orbit"] = {{"altitude_m", s.orbit.altitude_m},
                   {"inclination_deg", s.orbit.inclination_rad / kDeg},
                   {"raan_deg", s.orbit.raan_rad / kDeg},
@@ -680,6 +794,8 @@ std::string format_scenario(const Scenario& s) {
     tj["false_star_fraction"] = t.false_star_fraction;
     tj["sun_exclusion_deg"] = t.sun_exclusion / kDeg;
     tj["earth_exclusion_deg"] = t.earth_exclusion / kDeg;
+    if (t.latency != 0.0) tj["latency"] = t.latency;
+    if (!(t.alignment_error.array() == 0.0).all()) tj["alignment_error_arcsec"] = vec_json(t.alignment_error / kArcsec);
     trackers.push_back(tj);
   }
   doc["star_trackers"] = trackers;

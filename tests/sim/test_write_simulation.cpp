@@ -1,4 +1,4 @@
-// sim::write_simulation publishes its seven files together: a failure while the dataset is being
+// sim::write_simulation publishes its eight files together: a failure while the dataset is being
 // staged leaves every file of the previous run as it was (simulation.json included, which used to
 // be published first and then described another seed than the data), and no temporaries.
 #include <hamilton/sim/simulate.hpp>
@@ -58,8 +58,8 @@ TEST(WriteSimulation, FailureWhileStagingTheDatasetPublishesNothing) {
   const Scenario scenario = builtin_scenario("default");
   write_simulation(dir.path, scenario, tiny_run(1));
   const std::vector<std::string> names = list_dir(dir.path);
-  ASSERT_EQ(names, (std::vector<std::string>{"dataset.json", "false_stars.csv", "gyro.csv", "outages.csv",
-                                             "simulation.json", "stars.csv", "truth.csv"}));
+  ASSERT_EQ(names, (std::vector<std::string>{"calibration_truth.json", "dataset.json", "false_stars.csv", "gyro.csv",
+                                             "outages.csv", "simulation.json", "stars.csv", "truth.csv"}));
   std::vector<std::string> before;
   for (const std::string& n : names) before.push_back(read_text(dir.path / n));
 

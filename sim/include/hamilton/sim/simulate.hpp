@@ -24,6 +24,7 @@
 #include <hamilton/sky/catalog.hpp>
 #include <hamilton/io/dataset.hpp>
 #include <hamilton/sky/earth_frames.hpp>
+#include <hamilton/estimation/calibration.hpp>
 #include <hamilton/estimation/measurements.hpp>
 
 #include <Eigen/Core>
@@ -103,7 +104,8 @@ struct AttitudeProfile {
 };
 
 /// The gyro package: mounting, noise and the deterministic error terms.
-/// Measured mean rate over (t_{k−1}, t_k], in G, Δt = t_k − t_{k−1}:
+/// Measured mean rate over (t_{k−1}, t_k], in G, Δt = t_k − t_{k−1} (scale_factor and
+/// misalignment are the K of estimation/calibration.hpp):
 ///   ω̃_k = sat( (I + diag(scale_factor) + misalignment) ω̄_G,k + b̄_k + n_v,k )   then quantized,
 /// where ω̄_G,k = R_G_B (1/Δt) ∫ ω_B dt is the true mean rate, b̄_k the mean of the bias over the
 /// interval and n_v,k ~ N(0, σ_v²/Δt) per axis (the mean of the white rate noise over Δt).
@@ -117,8 +119,11 @@ struct GyroSimulation {
   double rrw = 0.0;                              ///< σ_u [rad/s^{3/2}] ≥ 0
   double bias_sigma = 0.0;                       ///< 1σ of each initial bias component [rad/s] ≥ 0
   std::optional<Eigen::Vector3d> initial_bias_G; ///< given initial bias [rad/s]; else drawn with bias_sigma
-  Eigen::Vector3d scale_factor = Eigen::Vector3d::Zero();  ///< scale-factor errors (dimensionless)
-  /// Axis misalignment / non-orthogonality: a small matrix with zero diagonal added to the identity.
+  /// Scale-factor errors (dimensionless), |s| < 0.5; within ±io::kMaxScaleFactor when declared.
+  Eigen::Vector3d scale_factor = Eigen::Vector3d::Zero();
+  /// Axis misalignment / non-orthogonality: a small matrix with zero diagonal added to the identity,
+  /// |m| < 0.5; within ±io::kMaxMisalignment when declared. Whether dataset.json declares the two
+  /// (as known values) is Scenario::declare_calibration's choice.
   Eigen::Matrix3d misalignment = Eigen::Matrix3d::Zero();
   /// Delta-angle quantum [rad] ≥ 0 (0: none). Each sample's delta-angle ω̃ Δt plus the carried
   /// remainder is rounded to a multiple of the quantum, and the rounding remainder is carried to
@@ -153,7 +158,20 @@ struct TrackerSimulation {
   /// No exposure while the boresight is within this angle of the Earth's limb, or on the disc
   /// [rad] (0 with a disc still blocks a boresight on the disc). Stars behind the disc are never seen.
   double earth_exclusion = 0.0;
+  /// Time-tag latency [s], |latency| ≤ io::kMaxLatency: the t written for an exposure is its true
+  /// mid-exposure time plus latency (tagged_time; late tags for latency > 0). Unlike time_offset,
+  /// which moves the true exposure times, it changes only the tag: the attitude, the stars and the
+  /// exclusions are those of the true time.
+  double latency = 0.0;
+  /// Mounting error δ_S [rad], a rotation vector in S, each component within ±kMaxAlignmentError:
+  /// the tracker flies calibrated_mounting(q_B_S, δ_S) = q_B_S ⊗ Exp(δ_S) (boresight, field and
+  /// stars), while dataset.json declares q_B_S unless Scenario::declare_calibration is true.
+  Eigen::Vector3d alignment_error = Eigen::Vector3d::Zero();
 };
+
+/// Largest component of TrackerSimulation::alignment_error [rad] (1°, 3600″): a mounting error,
+/// not a different mounting.
+inline constexpr double kMaxAlignmentError = 3.14159265358979323846 / 180.0;
 
 /// Everything the simulator needs.
 struct Scenario {
@@ -166,6 +184,16 @@ struct Scenario {
   AttitudeProfile attitude;
   GyroSimulation gyro;
   std::vector<TrackerSimulation> trackers;     ///< at least one
+  /// Which of the simulated calibration terms dataset.json declares as known values, which every
+  /// estimator then applies (docs/simulator.md, "Calibration"):
+  ///   nullopt (key absent) — the behaviour from before the calibration terms: the gyro's
+  ///     scale_factor and misalignment are not declared (errors the estimators are not told of),
+  ///     tracker latencies are declared, alignment errors are not (dataset.json has the nominal
+  ///     mounting);
+  ///   true  — everything declared: K, the latencies, and the true mountings q_B_S ⊗ Exp(δ_S);
+  ///   false — nothing declared: K, the latencies and the alignment errors are left to in-flight
+  ///     calibration (the built-in calibration scenarios).
+  std::optional<bool> declare_calibration = std::nullopt;
 };
 
 /// Checks a scenario; throws std::invalid_argument naming the field for any violation of the
@@ -173,7 +201,7 @@ struct Scenario {
 void validate_scenario(const Scenario& scenario);
 
 /// Names of the built-in scenarios, in a fixed order: "default", "inertial-hold", "spin",
-/// "nadir-leo", "slew", "tumble".
+/// "nadir-leo", "slew", "tumble", "false-stars", "full-day", "calibration", "calibration-weak".
 std::vector<std::string> builtin_scenario_names();
 /// One-line description of a built-in scenario. Throws std::invalid_argument for an unknown name.
 std::string builtin_scenario_description(std::string_view name);
@@ -302,6 +330,25 @@ struct FalseStar {
   std::size_t star = 0;
 };
 
+/// The true calibration of one tracker (calibration_truth.json).
+struct TrackerCalibrationTruth {
+  std::string id;
+  Eigen::Vector3d alignment_S = Eigen::Vector3d::Zero();  ///< δ_S [rad], rotation vector in S
+  double latency = 0.0;                                   ///< [s]: tag − true mid-exposure time
+  Quaternion q_B_S_nominal = Quaternion::identity();      ///< TrackerSimulation::q_B_S
+  Quaternion q_B_S = Quaternion::identity();              ///< true mounting, q_B_S_nominal ⊗ Exp(δ_S)
+  bool alignment_declared = false;  ///< dataset.json's q_body_sensor is the true q_B_S (else the nominal)
+  bool latency_declared = false;    ///< dataset.json's latency is `latency` (else absent: 0)
+};
+
+/// The true values of every calibration parameter of a run, and which dataset.json declares.
+/// The first tracker is the reference of in-flight calibration (calibration.hpp).
+struct CalibrationTruth {
+  GyroCalibration gyro = {};   ///< the scenario's scale_factor and misalignment
+  bool gyro_declared = false;  ///< dataset.json declares `gyro` (else it declares an ideal gyro)
+  std::vector<TrackerCalibrationTruth> trackers = {};  ///< in the order of the scenario's trackers
+};
+
 /// The simulator's output.
 struct SimulatedDataset {
   io::DatasetInfo info;
@@ -311,21 +358,28 @@ struct SimulatedDataset {
   /// (rotate(q_B_G, b_G)), the frame in which the estimators estimate it.
   std::vector<AttitudeSample> truth;
   std::vector<FalseStar> false_stars;
-  std::vector<ExposureRecord> schedule;    ///< every scheduled exposure, time order
+  /// Every scheduled exposure, in the order of the time tags (ExposureRecord::t is the tag, the
+  /// true time plus the tracker's latency, as in stars.csv).
+  std::vector<ExposureRecord> schedule;
   std::uint64_t seed = 0;
+  CalibrationTruth calibration = {};       ///< the true calibration (calibration_truth.json)
 };
 
 /// Runs a scenario. Star directions r_I are the catalog directions at the exposure epoch
 /// (catalog_direction_at_epoch: proper motion, no parallax or aberration), which is what the
-/// dataset's r columns mean; the simulated b_S are consistent with them. Row 0 of the gyro
-/// (whose interval has no start) carries the instantaneous true rate at t = 0 through the same
-/// error model. Throws std::invalid_argument for an invalid scenario.
+/// dataset's r columns mean; the simulated b_S are consistent with them. Each exposure is taken
+/// at its true time through the true mounting and tagged with tagged_time(t, latency); the
+/// exposures are in the order of their tags. Row 0 of the gyro (whose interval has no start)
+/// carries the instantaneous true rate at t = 0 through the same error model. Throws
+/// std::invalid_argument for an invalid scenario.
 SimulatedDataset simulate(const Scenario& scenario, const sky::Catalog& catalog, std::uint64_t seed);
 
 /// Writes `data` into `dir` through write_dataset (dataset.json, gyro.csv, stars.csv, truth.csv),
 /// plus `false_stars.csv` (`t,tracker,index,star_id`: index 0-based within the exposure),
-/// `outages.csv` (`t,tracker,reason,sun_angle,earth_limb_angle`, reason ∈ sun|earth|no_stars)
-/// and `simulation.json` (scenario, seed, counts). All seven files are published together as one
+/// `outages.csv` (`t,tracker,reason,sun_angle,earth_limb_angle`, reason ∈ sun|earth|no_stars),
+/// `simulation.json` (scenario, seed, counts) and `calibration_truth.json` (data.calibration;
+/// format in docs/simulator.md; written for every run, so that a directory never holds the truth
+/// of another run). All eight files are published together as one
 /// io::OutputSet: each is written to a temporary, and only when all are complete are they renamed,
 /// the extra files first and dataset.json last (an old dataset.json is removed before the first
 /// rename, so a crash midway leaves a directory without dataset.json, visibly incomplete; a
