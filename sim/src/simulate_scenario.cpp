@@ -536,8 +536,7 @@ Scenario read_document(const Reader& r, const Node& doc) {
   }
   if (const auto n = r.find(doc, "duration")) s.duration = r.number_in(*n, 0.0, 1e9, true);
   if (const auto n = r.find(doc, "truth_substeps")) s.truth_substeps = r.count(*n, 1, 10000);
-  const std::optional<Node> declare = r.find(doc, "declare_calibration");
-  if (declare) s.declare_calibration = r.boolean(*declare);
+  if (const auto n = r.find(doc, "declare_calibration")) s.declare_calibration = r.boolean(*n);
 
   if (const auto o = r.find(doc, "orbit")) {
     r.only(*o, {"altitude_m", "inclination_deg", "raan_deg", "arg_latitude_deg"});
