@@ -12,6 +12,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <deque>
 #include <iterator>
 #include <limits>
 #include <memory>
@@ -405,6 +406,70 @@ std::function<bool(T&)> from_vector(const std::vector<T>& items) {
 
 namespace {
 
+// The declared latencies move exposure times by different amounts per tracker, so the corrected
+// stream is re-sorted: an exposure is released once no later one can come before it (the file is in
+// tagged-time order, so a later row's corrected time is at least the latest tag read minus the
+// largest latency). Ties keep the file order.
+class LatencyCorrectedExposures {
+ public:
+  LatencyCorrectedExposures(FilterInputs::ExposureSource source, std::vector<double> latencies)
+      : source_(std::move(source)), latencies_(std::move(latencies)),
+        max_latency_(*std::max_element(latencies_.begin(), latencies_.end())) {}
+
+  bool next(StarExposure& out) {
+    for (;;) {
+      if (!held_.empty() && (done_ || held_.front().t <= latest_tag_ - max_latency_)) {
+        out = std::move(held_.front());
+        held_.pop_front();
+        return true;
+      }
+      if (done_) return false;
+      StarExposure e;
+      if (!source_(e)) {
+        done_ = true;
+        continue;
+      }
+      latest_tag_ = e.t;
+      if (e.tracker < latencies_.size()) apply_known_latency(latencies_[e.tracker], e);
+      const auto at = std::upper_bound(held_.begin(), held_.end(), e.t,
+                                       [](double t, const StarExposure& x) { return t < x.t; });
+      held_.insert(at, std::move(e));
+    }
+  }
+
+ private:
+  FilterInputs::ExposureSource source_;
+  std::vector<double> latencies_;
+  double max_latency_;
+  double latest_tag_ = -std::numeric_limits<double>::infinity();
+  bool done_ = false;
+  std::deque<StarExposure> held_;
+};
+
+// The known sensor calibration of the dataset (docs/dataset-format.md, "Sensor calibration"),
+// applied to the inputs before the fault monitor and any estimator see them: every method then uses
+// the same corrected data. Nothing is wrapped when nothing is declared.
+FilterInputs with_known_calibration(FilterInputs in, const io::DatasetInfo& info) {
+  if (!info.gyro.calibration.is_zero()) {
+    in.open_gyro = [open = std::move(in.open_gyro), calibration = info.gyro.calibration]() -> FilterInputs::GyroSource {
+      return [next = open(), calibration](GyroSample& g) {
+        if (!next(g)) return false;
+        apply_known_calibration(calibration, g);
+        return true;
+      };
+    };
+  }
+  std::vector<double> latencies;
+  for (const StarTracker& t : info.trackers) latencies.push_back(t.latency);
+  if (std::any_of(latencies.begin(), latencies.end(), [](double l) { return l != 0.0; })) {
+    in.open_exposures = [open = std::move(in.open_exposures), latencies]() -> FilterInputs::ExposureSource {
+      auto corrected = std::make_shared<LatencyCorrectedExposures>(open(), latencies);
+      return [corrected](StarExposure& e) { return corrected->next(e); };
+    };
+  }
+  return in;
+}
+
 FilterInputs inputs_in_memory(const io::Dataset& data) {
   FilterInputs in;
   in.open_gyro = [&data] { return from_vector(data.gyro); };
@@ -429,8 +494,9 @@ FilterInputs inputs_from_files(const std::filesystem::path& dir, const io::Datas
 EstimateResult run_inputs(const io::DatasetInfo& info, const FilterInputs& in, const EstimateOptions& options,
                           const EstimateSink& sink, const ProgressFn& progress) {
   const auto start = std::chrono::steady_clock::now();
-  EstimateResult result = options.method == Method::batch ? run_batch(info, in, options, sink, progress)
-                                                          : run_filter_or_smoother(info, in, options, sink, progress);
+  const FilterInputs corrected = with_known_calibration(in, info);
+  EstimateResult result = options.method == Method::batch ? run_batch(info, corrected, options, sink, progress)
+                                                          : run_filter_or_smoother(info, corrected, options, sink, progress);
   result.estimate_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return result;
 }

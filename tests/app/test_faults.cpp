@@ -13,6 +13,7 @@
 #include <hamilton/sim/simulate.hpp>
 #include <hamilton/sky/catalog.hpp>
 
+#include "../testing/synthetic_catalog.hpp"
 #include "../testing/random.hpp"
 
 #include <gtest/gtest.h>
@@ -29,23 +30,8 @@ namespace {
 constexpr double kDeg = std::numbers::pi / 180.0;
 constexpr double kArcsec = kDeg / 3600.0;
 
-// A synthetic catalog: stars uniform on the sphere, magnitudes uniform in [0, 8].
 const sky::Catalog& catalog() {
-  static const sky::Catalog c = [] {
-    testing::Rng rng(20251221);
-    std::vector<sky::CatalogStar> stars;
-    for (std::uint32_t i = 0; i < 20000; ++i) {
-      sky::CatalogStar s;
-      s.id = i + 1;
-      s.r_I = rng.unit_vector();
-      s.ra_rad = std::atan2(s.r_I.y(), s.r_I.x());
-      if (s.ra_rad < 0) s.ra_rad += 2 * std::numbers::pi;
-      s.dec_rad = std::asin(s.r_I.z());
-      s.v_mag = rng.uniform(0.0, 8.0);
-      stars.push_back(s);
-    }
-    return sky::Catalog(std::move(stars));
-  }();
+  static const sky::Catalog c = testing::make_synthetic_catalog(20251221);
   return c;
 }
 

@@ -21,9 +21,11 @@
 //
 // Known values and estimated corrections. A dataset may declare known values (dataset.json:
 // gyro.scale_factor, gyro.misalignment, star_trackers[].latency; GyroModel::calibration and
-// StarTracker::latency). Every estimator applies them before it uses the data — gyro rates through
-// corrected_rate, exposure times through true_time — and takes the declared mounting q_B_S as the
-// nominal one. An estimator that calibrates in flight estimates the remaining errors with Gaussian
+// StarTracker::latency). The program (hamilton::app's pipeline) applies them to every method's
+// inputs before any estimator uses the data — gyro rates through corrected_rate, exposure times
+// through true_time, re-sorted — and takes the declared mounting q_B_S as the nominal one; the
+// estimators themselves take the data as given, so a library caller applies them with
+// apply_known_calibration / apply_known_latency. An estimator that calibrates in flight estimates the remaining errors with Gaussian
 // priors centred on the declared values (zero for δ_S), of standard deviation GyroCalibrationPrior /
 // TrackerCalibrationPrior (dataset.json may set them; the defaults are below). The first tracker
 // is the reference: a common rotation of every tracker cannot be told from the attitude, so its

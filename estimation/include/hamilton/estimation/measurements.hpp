@@ -33,7 +33,8 @@ struct GyroModel {
   double rrw = 0.0;                           ///< σ_u, rate random walk [rad/s^{3/2}]
   std::optional<double> bias_sigma;           ///< 1σ prior of each bias component [rad/s]
   /// Known scale factor and misalignment (dataset.json gyro.scale_factor, gyro.misalignment).
-  /// Every estimator applies it to each rate before use (apply_known_calibration). Default zero:
+  /// The program applies it to each rate before any estimator sees it (apply_known_calibration;
+  /// the estimators take rates as given). Default zero:
   /// an ideal gyro, the rates used as read.
   GyroCalibration calibration = {};
   /// Prior σ of K for in-flight calibration, centred on `calibration` (dataset.json
@@ -49,8 +50,9 @@ struct StarTracker {
   Quaternion q_B_S = Quaternion::identity();
   double sigma = 0.0;                         ///< default 1σ per-axis line-of-sight noise [rad]
   /// Known latency [s] (dataset.json star_trackers[].latency): the t of this tracker's rows is the
-  /// true mid-exposure time plus latency. Every estimator uses true_time(t, latency)
-  /// (apply_known_latency). Default 0: the rows' t is the true time.
+  /// true mid-exposure time plus latency. The program gives every estimator true_time(t, latency)
+  /// (apply_known_latency; the estimators take times as given). Default 0: the rows' t is the
+  /// true time.
   double latency = 0.0;
   /// Prior σ of δ_S and of the latency for in-flight calibration, centred on δ_S = 0 and on
   /// `latency` (dataset.json star_trackers[].sigma_alignment, sigma_latency; defaults 0.1°, 0.1 s).
