@@ -192,11 +192,34 @@ void report_faults(EstimateResult& result, std::vector<FaultEvent> faults, std::
   result.solver_summary += fmt::format("; {} sensor fault event{}, {} stars excluded as faulty{}", result.faults.size(),
                                        result.faults.size() == 1 ? "" : "s", stars_excluded,
                                        result.untrustworthy_because_of_faults() ? " (estimate NOT trustworthy)" : "");
+  // One reason per kind and sensor: a persistent fault is many events (one per span), and a
+  // reader needs what failed, where and how often, not every span.
+  struct Group {
+    const FaultEvent* first;
+    double t_last;
+    std::size_t spans, detections;
+  };
+  std::vector<Group> groups;
   for (const FaultEvent& f : result.faults) {
     if (!f.untrustworthy) continue;
-    result.distrust.push_back(fmt::format("sensor fault: {} of the {} from t = {:.3f} s to {:.3f} s ({} detections){}",
-                                          to_string(f.kind), f.tracker ? fmt::format("tracker {}", *f.tracker) : "gyro",
-                                          f.t_first, f.t_last, f.count, f.detail.empty() ? "" : ": " + f.detail));
+    const auto same = std::find_if(groups.begin(), groups.end(), [&](const Group& g) {
+      return g.first->kind == f.kind && g.first->tracker == f.tracker;
+    });
+    if (same == groups.end()) {
+      groups.push_back({&f, f.t_last, 1, f.count});
+    } else {
+      same->t_last = std::max(same->t_last, f.t_last);
+      ++same->spans;
+      same->detections += f.count;
+    }
+  }
+  for (const Group& g : groups) {
+    const FaultEvent& f = *g.first;
+    result.distrust.push_back(fmt::format(
+        "sensor fault: {} of the {} from t = {:.3f} s to {:.3f} s ({} detection{}{}){}", to_string(f.kind),
+        f.tracker ? fmt::format("tracker {}", *f.tracker) : "gyro", f.t_first, g.t_last, g.detections,
+        g.detections == 1 ? "" : "s", g.spans == 1 ? "" : fmt::format(" in {} spans", g.spans),
+        f.detail.empty() ? "" : ": " + f.detail));
   }
 }
 

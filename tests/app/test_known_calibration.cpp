@@ -99,6 +99,14 @@ TEST(KnownCalibration, DeclaredErrorsAreRemovedByEveryMethod) {
     const app::EstimateResult bad = run(undeclared);
     ASSERT_FALSE(bad.rows.empty());
     EXPECT_GT(consistency(bad, undeclared, 0.0).mean_nees, 10.0 * c.mean_nees);
+    // A wrong answer never looks right: the program distrusts it, and names each faulty kind
+    // and sensor once however many spans it has.
+    EXPECT_FALSE(bad.distrust.empty());
+    std::set<std::string> named;
+    for (const std::string& reason : bad.distrust) {
+      if (reason.rfind("sensor fault: ", 0) != 0) continue;
+      EXPECT_TRUE(named.insert(reason.substr(0, reason.find(" from t = "))).second) << reason;
+    }
   }
 }
 
