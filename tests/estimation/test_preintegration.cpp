@@ -6,16 +6,24 @@
 //     J_r J_rᵀ factor is visible, and partial samples, where the Δt²/T factor is);
 //   * Σ: the MEKF's gyro_error_transition accumulated over the interval, for a constant rate;
 //   * composition: (i, m] then (m, j] composes to (i, j].
+// The calibrated preintegration (J_k, the gyro scale factor / misalignment Jacobian):
+//   * at k̄ = 0 it is the default preintegration bit for bit;
+//   * Δq at k̄ ≠ 0: per-sample propagation of the rates corrected by an independently inverted I + K̄;
+//   * J_k: numeric differentiation of the full re-preintegration at k̄ ± h e_i, at realistic rates;
+//   * the joint first-order (b, k) correction: its error is second order; composition of J_k.
 #include <hamilton/core/kinematics.hpp>
 #include <hamilton/core/manifold.hpp>
 #include "batch/preintegration.hpp"
+#include <hamilton/estimation/calibration.hpp>
 #include <hamilton/estimation/models.hpp>
 
 #include <Eigen/Cholesky>
+#include <Eigen/LU>
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <limits>
+#include <numbers>
 #include <random>
 #include <vector>
 
@@ -328,6 +336,197 @@ TEST(Preintegration, ComposesOverASplitEpoch) {
       EXPECT_NEAR((ij.covariance - composed).trace(), expected, 1e-2 * expected);
     }
   }
+}
+
+// ---- gyro scale factor and misalignment (J_k) ------------------------------------------------
+
+GyroErrorVector random_k(Rng& rng, double sigma) {
+  GyroErrorVector k;
+  for (int i = 0; i < 9; i += 3) k.segment<3>(i) = rng.gaussian(sigma);
+  return k;
+}
+
+// A realistic record: 10 Hz, about 0.6°/s about every gyro axis (slowly varying), over 0 … 12 s.
+std::vector<GyroSample> realistic_record(Rng& rng) {
+  const double rate = 0.6 * std::numbers::pi / 180.0;
+  std::vector<GyroSample> rec = {{0.0, Eigen::Vector3d::Zero()}};
+  const Eigen::Vector3d sign(1.0, -1.0, 1.0);
+  for (int k = 1; k <= 120; ++k) {
+    const double t = 0.1 * k;
+    rec.push_back({t, Eigen::Vector3d(rate * sign.array() * (1.0 + 0.2 * std::sin(0.3 * t))) + rng.gaussian(1e-5)});
+  }
+  return rec;
+}
+
+TEST(CalibratedPreintegration, AtZeroKIsTheDefaultBitForBit) {
+  Rng rng(851);
+  for (int n = 0; n < 200; ++n) {
+    const auto rec = random_record(rng, 20, rng.uniform(-100, 100), 0.1, 0.5);
+    const GyroModel g = random_gyro(rng, 1e-4);
+    const Eigen::Vector3d b = rng.gaussian(0.01);
+    const double t_i = rng.uniform(rec[0].t, rec[5].t), t_j = rng.uniform(rec[10].t, rec[20].t);
+    const PreintegratedRotation d = preintegrate_gyro(rec, t_i, t_j, b, g);
+    const CalibratedPreintegratedRotation c = preintegrate_gyro_calibrated(rec, t_i, t_j, b, GyroErrorVector::Zero(), g);
+    EXPECT_EQ(c.rotation.delta_q.xyzw(), d.delta_q.xyzw());
+    EXPECT_EQ(c.rotation.covariance, d.covariance);
+    EXPECT_EQ(c.rotation.J_dtheta_b, d.J_dtheta_b);
+    EXPECT_EQ(c.rotation.t_i, d.t_i);
+    EXPECT_EQ(c.rotation.t_j, d.t_j);
+    EXPECT_EQ(c.rotation.intervals, d.intervals);
+    EXPECT_EQ(c.k_lin, GyroErrorVector::Zero());
+    EXPECT_GT(c.J_dtheta_k.cwiseAbs().maxCoeff(), 0.0);
+  }
+}
+
+TEST(CalibratedPreintegration, ErrorMatrixAndRateMatrixAgree) {
+  Rng rng(852);
+  for (int n = 0; n < 100; ++n) {
+    const GyroErrorVector k = random_k(rng, 1.0);
+    const Eigen::Vector3d v = rng.gaussian(1.0);
+    const Eigen::Matrix3d K = gyro_error_matrix(k);
+    EXPECT_EQ(K(0, 1), k[1]);
+    EXPECT_EQ(K(1, 0), k[3]);
+    EXPECT_EQ(K(2, 1), k[7]);
+    EXPECT_LT((K * v - gyro_error_rate_matrix(v) * k).cwiseAbs().maxCoeff(), 1e-14);
+  }
+}
+
+// Δq at k̄ uses the exact (I + K̄)⁻¹: the core's per-sample steps on the corrected rates.
+TEST(CalibratedPreintegration, DeltaQUsesTheExactInverse) {
+  Rng rng(853);
+  for (int n = 0; n < 200; ++n) {
+    const auto rec = random_record(rng, 20, 0.0, 0.1, 0.5);
+    const GyroModel g = random_gyro(rng, 1e-4);
+    const Eigen::Vector3d b = rng.gaussian(0.01);
+    const GyroErrorVector k = random_k(rng, 0.05);
+    GyroCalibration cal;
+    cal.scale_factor = Eigen::Vector3d(k[0], k[4], k[8]);
+    cal.misalignment = gyro_error_matrix(k);
+    cal.misalignment.diagonal().setZero();
+    std::vector<GyroSample> corrected = rec;
+    for (GyroSample& s : corrected) s.omega_G = corrected_rate(cal, s.omega_G);
+    const double t_i = rng.uniform(rec[0].t, rec[5].t), t_j = rng.uniform(rec[10].t, rec[20].t);
+    const CalibratedPreintegratedRotation c = preintegrate_gyro_calibrated(rec, t_i, t_j, b, k, g);
+    EXPECT_TRUE(SameRotation(c.rotation.delta_q, propagate_reference(corrected, t_i, t_j, b, g), 1e-13));
+    EXPECT_EQ(c.k_lin, k);
+  }
+}
+
+void expect_k_jacobian_matches_reintegration(const std::vector<GyroSample>& rec, double t_i, double t_j,
+                                             const Eigen::Vector3d& b, const GyroErrorVector& k_lin,
+                                             const GyroModel& g) {
+  const CalibratedPreintegratedRotation p = preintegrate_gyro_calibrated(rec, t_i, t_j, b, k_lin, g);
+  auto dtheta = [&](const GyroErrorVector& k) {
+    return boxminus(preintegrate_gyro_calibrated(rec, t_i, t_j, b, k, g).rotation.delta_q, p.rotation.delta_q);
+  };
+  const Matrix39d Jn = testing::numeric_jacobian<3, 9>(dtheta, k_lin, 1e-6);
+  EXPECT_LT((p.J_dtheta_k - Jn).cwiseAbs().maxCoeff(), 1e-7 * Jn.cwiseAbs().maxCoeff()) << "\n"
+                                                                                        << p.J_dtheta_k << "\n"
+                                                                                        << Jn;
+  // J_b is unchanged in form at k̄ ≠ 0 (the bias is removed after the correction).
+  auto dtheta_b = [&](const Eigen::Vector3d& bb) {
+    return boxminus(preintegrate_gyro_calibrated(rec, t_i, t_j, bb, k_lin, g).rotation.delta_q, p.rotation.delta_q);
+  };
+  const Eigen::Matrix3d Jbn = testing::numeric_jacobian<3, 3>(dtheta_b, b, 1e-6);
+  EXPECT_LT((p.rotation.J_dtheta_b - Jbn).cwiseAbs().maxCoeff(), 1e-7 * Jbn.cwiseAbs().maxCoeff());
+}
+
+// 10 s intervals at 10 Hz and 0.6°/s with partial first and last samples, at K̄ = 0, at a
+// realistic K̄ (1000 ppm) and at a large one (5%, where A⁻¹ ≠ I is visible in ∂ω/∂k).
+TEST(CalibratedPreintegration, GyroErrorJacobianMatchesReintegrationAtRealisticRates) {
+  Rng rng(854);
+  for (int n = 0; n < 30; ++n) {
+    const auto rec = realistic_record(rng);
+    const GyroModel g = random_gyro(rng, 1e-5);
+    const Eigen::Vector3d b = rng.gaussian(1e-5);
+    const double t_i = rng.uniform(0.5, 1.5);
+    const double t_j = t_i + 10.0;
+    const double k_sigma = n % 3 == 0 ? 0.0 : (n % 3 == 1 ? 1e-3 : 0.05);
+    expect_k_jacobian_matches_reintegration(rec, t_i, t_j, b, random_k(rng, k_sigma), g);
+  }
+}
+
+TEST(CalibratedPreintegration, GyroErrorJacobianMatchesReintegrationForFastMotion) {
+  Rng rng(855);
+  for (int n = 0; n < 200; ++n) {
+    const auto rec = random_record(rng, 15, 0.0, 0.2, 0.8);
+    const GyroModel g = random_gyro(rng, 1e-4);
+    const double t_i = rng.uniform(rec[0].t, rec[2].t), t_j = rng.uniform(rec[12].t, rec[15].t);
+    expect_k_jacobian_matches_reintegration(rec, t_i, t_j, rng.gaussian(0.02), random_k(rng, 0.05), g);
+  }
+}
+
+// Δq(b̄ + δb, k̄ + δk) ≈ Δq(b̄, k̄) ⊗ Exp(J_b δb + J_k δk): second-order error in (δb, δk).
+TEST(CalibratedPreintegration, FirstOrderCorrectionHasSecondOrderError) {
+  Rng rng(856);
+  for (int n = 0; n < 200; ++n) {
+    const bool realistic = n % 2 == 0;
+    const auto rec = realistic ? realistic_record(rng) : random_record(rng, 30, 0.0, 0.1, 0.5);
+    const double t_i = realistic ? 0.55 : rec[0].t, t_j = realistic ? 10.55 : rec.back().t;
+    const GyroModel g = random_gyro(rng, 1e-4);
+    const Eigen::Vector3d b = rng.gaussian(realistic ? 1e-5 : 1e-2);
+    const GyroErrorVector k_lin = random_k(rng, 1e-3);
+    const CalibratedPreintegratedRotation p = preintegrate_gyro_calibrated(rec, t_i, t_j, b, k_lin, g);
+    const GyroErrorVector u = random_k(rng, 1.0).normalized();
+    const Eigen::Vector3d ub = rng.unit_vector() * (n % 4 < 2 ? 0.0 : 1e-3);  // half of them: k alone
+    auto correction_error = [&](double s) {
+      const GyroErrorVector k = k_lin + s * u;
+      const Eigen::Vector3d bb = b + s * ub;
+      const Quaternion exact = preintegrate_gyro_calibrated(rec, t_i, t_j, bb, k, g).rotation.delta_q;
+      return error_angle(p.corrected(bb, k), exact);
+    };
+    const double e1 = correction_error(2e-3), e2 = correction_error(1e-3);
+    EXPECT_GT(e1 / e2, 3.6) << e1 << " " << e2;
+    EXPECT_LT(e1 / e2, 4.4) << e1 << " " << e2;
+    const GyroErrorVector dk = 2e-3 * u;
+    const Eigen::Vector3d db = 2e-3 * ub;
+    const double uncorrected =
+        error_angle(p.rotation.delta_q, preintegrate_gyro_calibrated(rec, t_i, t_j, b + db, k_lin + dk, g).rotation.delta_q);
+    EXPECT_NEAR(uncorrected, (p.rotation.J_dtheta_b * db + p.J_dtheta_k * dk).norm(), 0.05 * uncorrected);
+    EXPECT_LT(e1, 0.05 * uncorrected);
+  }
+}
+
+// (i, m] ∘ (m, j]: J_k,ij = R_mjᵀ J_k,im + J_k,mj, like J_b.
+TEST(CalibratedPreintegration, GyroErrorJacobianComposesOverASplitEpoch) {
+  Rng rng(857);
+  for (int n = 0; n < 200; ++n) {
+    const auto rec = random_record(rng, 12, 0.0, 0.1, 0.7);
+    const GyroModel g = random_gyro(rng, 1e-4);
+    const Eigen::Vector3d b = rng.gaussian(0.01);
+    const GyroErrorVector k = random_k(rng, 0.02);
+    const double t_i = rng.uniform(rec[0].t, rec[2].t), t_j = rng.uniform(rec[10].t, rec[12].t);
+    const double t_m = rng.uniform(rec[5].t, rec[6].t);
+    const auto ij = preintegrate_gyro_calibrated(rec, t_i, t_j, b, k, g);
+    const auto im = preintegrate_gyro_calibrated(rec, t_i, t_m, b, k, g);
+    const auto mj = preintegrate_gyro_calibrated(rec, t_m, t_j, b, k, g);
+    const Eigen::Matrix3d R_mj = to_rotation_matrix(mj.rotation.delta_q);
+    EXPECT_LT((ij.J_dtheta_k - (R_mj.transpose() * im.J_dtheta_k + mj.J_dtheta_k)).cwiseAbs().maxCoeff(), 1e-13);
+  }
+}
+
+TEST(CalibratedPreintegration, RejectsBadInput) {
+  Rng rng(858);
+  const auto rec = random_record(rng, 10, 0.0, 0.1, 0.1);
+  GyroModel g;
+  g.arw = 1e-4;
+  const Eigen::Vector3d b = Eigen::Vector3d::Zero();
+  GyroErrorVector k = GyroErrorVector::Zero();
+  EXPECT_NO_THROW(preintegrate_gyro_calibrated(rec, 0.1, 0.5, b, k, g));
+  EXPECT_THROW(preintegrate_gyro_calibrated(rec, 0.5, 0.5, b, k, g), PreintegrationError);
+  EXPECT_THROW(preintegrate_gyro_calibrated(rec, -0.01, 0.5, b, k, g), PreintegrationError);
+  k[5] = std::nan("");
+  EXPECT_THROW(preintegrate_gyro_calibrated(rec, 0.1, 0.5, b, k, g), PreintegrationError);
+  k = GyroErrorVector::Zero();
+  k[0] = k[4] = k[8] = -1.0;  // I + K = 0
+  EXPECT_THROW(preintegrate_gyro_calibrated(rec, 0.1, 0.5, b, k, g), PreintegrationError);
+  k = GyroErrorVector::Zero();
+  EXPECT_THROW(CalibratedRotationPreintegrator(0.0, b, k, Quaternion::from_xyzw(0, 0, 0, 2), 1e-4), PreintegrationError);
+  EXPECT_THROW(CalibratedRotationPreintegrator(0.0, b, k, Quaternion::identity(), -1.0), PreintegrationError);
+  CalibratedRotationPreintegrator pre(0.0, b, k, Quaternion::identity(), 1e-4);
+  EXPECT_THROW(pre.add(Eigen::Vector3d::Zero(), 0.0), PreintegrationError);
+  EXPECT_THROW(pre.add(Eigen::Vector3d(std::nan(""), 0, 0), 0.1), PreintegrationError);
+  EXPECT_EQ(pre.result().rotation.intervals, 0u);
 }
 
 }  // namespace

@@ -53,6 +53,29 @@
 //   Δq_ij(b) ≈ Δq_ij(b̄) ⊗ Exp(J_b (b − b̄)),
 //   J_b = ∂Δθ/∂b, accumulated as J_{k+1} = ΔR_kᵀ J_k − J_r(φ_k) Δt_k, J_0 = 0   [s],
 // accurate to O(|b − b̄|²); re-preintegrate when |J_b (b − b̄)| stops being small.
+//
+// Gyro scale factor and misalignment (in-flight calibration, calibration.hpp). The rows given to
+// the batch already have the DECLARED calibration removed (ω̃_c = (I + K̄_declared)⁻¹ ω̃); the
+// batch estimates what remains, δK, as one constant parameter block k ∈ ℝ⁹ (dimensionless):
+//   ω̃_c = (I + δK) ω̄_G + b' + n,   k = [δK00 δK01 δK02 δK10 δK11 δK12 δK20 δK21 δK22] (row-major),
+// all nine elements free (diagonal: scale factor; off-diagonal: misalignment, both parts). With
+// A(k) = I + δK(k) the body rate integrated is
+//   ω_B(b, k) = R_B_G A(k)⁻¹ ω̃_c − b,
+// where the bias estimated is the body-frame image of A⁻¹ b' (as in calibration.hpp). The
+// calibrated preintegration (CalibratedRotationPreintegrator, preintegrate_gyro_calibrated) uses
+// the EXACT inverse A(k̄)⁻¹ at a linearization point k̄ and, like the bias, a first-order update in
+// k − k̄. With W(v) = blockdiag(vᵀ, vᵀ, vᵀ) (3×9), the matrix for which δK(dk) v = W(v) dk, and
+// d(A⁻¹) = −A⁻¹ dA A⁻¹, the rate Jacobian of a sample is
+//   ∂ω_B/∂k = −R_B_G A(k̄)⁻¹ W(ω̄_c),    ω̄_c = A(k̄)⁻¹ ω̃_c   (the corrected rate in G) [rad/s],
+// and J_k = ∂Δθ/∂k accumulates as J_b does (the step's rotation vector φ_k moves by
+// Δt_k ∂ω_B/∂k dk, and Exp(φ + δ) = Exp(φ) Exp(J_r(φ) δ)):
+//   J_{k+1} = ΔR_kᵀ J_k + J_r(φ_k) Δt_k ∂ω_B,k/∂k,   J_0 = 0   [rad],
+//   Δq_ij(b, k) ≈ Δq_ij(b̄, k̄) ⊗ Exp(J_b (b − b̄) + J_k (k − k̄)),
+// jointly first order (error O(|b − b̄|² + |k − k̄|²)). Σ and J_b are those of the rates used,
+// ω_B(b̄, k̄): the scaling of the noise by A⁻¹ is neglected (within ‖δK‖ of the identity, as in
+// calibration.hpp). At k̄ = 0 the corrected rate is the row's rate bit for bit, so Δq, Σ and J_b
+// are bit-identical to preintegrate_gyro's. The default entry points (RotationPreintegrator,
+// preintegrate_gyro) do not compute J_k and are unchanged.
 #pragma once
 
 #include <hamilton/core/quaternion.hpp>
@@ -88,6 +111,27 @@ struct PreintegratedRotation {
   Quaternion corrected(const Eigen::Vector3d& bias_B) const;
 };
 
+/// The remaining gyro error δK as a parameter vector, row-major (see the file comment).
+using GyroErrorVector = Eigen::Matrix<double, 9, 1>;
+/// A 3×9 Jacobian with respect to k.
+using Matrix39d = Eigen::Matrix<double, 3, 9>;
+
+/// δK(k): element (i, j) is k[3 i + j].
+Eigen::Matrix3d gyro_error_matrix(const GyroErrorVector& k);
+/// W(v) = blockdiag(vᵀ, vᵀ, vᵀ), so that gyro_error_matrix(dk) v = W(v) dk for every dk.
+Matrix39d gyro_error_rate_matrix(const Eigen::Vector3d& v);
+
+/// A preintegration with its Jacobian in the gyro error k (see the file comment).
+struct CalibratedPreintegratedRotation {
+  /// Δq_ij(b̄, k̄), Σ and J_b at the linearization point (rotation.bias_lin_B = b̄).
+  PreintegratedRotation rotation;
+  GyroErrorVector k_lin = GyroErrorVector::Zero();      ///< k̄, linearization point (dimensionless)
+  Matrix39d J_dtheta_k = Matrix39d::Zero();             ///< J_k = ∂Δθ/∂k [rad]
+
+  /// Δq_ij(b̄, k̄) ⊗ Exp(J_b (bias_B − b̄) + J_k (k − k̄)), normalized.
+  Quaternion corrected(const Eigen::Vector3d& bias_B, const GyroErrorVector& k) const;
+};
+
 /// Incremental preintegration, one sub-interval at a time, for a fixed linearization point b̄.
 /// Invariants: result().covariance is symmetric PSD; result().delta_q is unit; elapsed() ≥ 0.
 class RotationPreintegrator {
@@ -110,9 +154,53 @@ class RotationPreintegrator {
   double elapsed() const { return elapsed_; }
 
  private:
+  friend class CalibratedRotationPreintegrator;
+  // The factors of one step that further Jacobians need: ΔR_kᵀ and J_r(φ_k).
+  struct Step {
+    Eigen::Matrix3d dR_T;
+    Eigen::Matrix3d Jr;
+  };
+  // add() without discarding the step's factors (add() calls it: one code path).
+  Step advance(const Eigen::Vector3d& omega_meas_B, double dt, double sample_dt);
+
   PreintegratedRotation out_;
   double arw_;
   double elapsed_ = 0.0;
+};
+
+/// RotationPreintegrator that also accumulates J_k = ∂Δθ/∂k at a linearization point k̄ (see the
+/// file comment). It takes GYRO-frame rates, because A(k̄)⁻¹ applies before the mounting.
+/// Invariants: those of RotationPreintegrator; result().rotation is what a RotationPreintegrator
+/// fed ω_B = rotate(q_B_G, A(k̄)⁻¹ ω̃_c) would hold.
+class CalibratedRotationPreintegrator {
+ public:
+  /// Starts at t_i [s] with linearization points bias_lin_B (in B) [rad/s] and k_lin
+  /// (dimensionless), mounting q_B_G and angle random walk arw [rad/s^½]. Throws
+  /// PreintegrationError for what RotationPreintegrator rejects, a non-finite k_lin, a non-unit
+  /// q_B_G, or I + δK(k_lin) not safely invertible (|det| < 1e-6).
+  CalibratedRotationPreintegrator(double t_i, const Eigen::Vector3d& bias_lin_B, const GyroErrorVector& k_lin,
+                                  const Quaternion& q_B_G, double arw);
+
+  /// Adds one sub-interval of length dt [s] with the row's gyro-frame rate omega_c_G [rad/s]
+  /// (declared calibration applied, the remaining δK not), from a sample of interval sample_dt ≥ dt
+  /// [s]. Throws as RotationPreintegrator::add.
+  void add(const Eigen::Vector3d& omega_c_G, double dt, double sample_dt);
+  /// add(omega_c_G, dt, dt): a whole sample.
+  void add(const Eigen::Vector3d& omega_c_G, double dt) { add(omega_c_G, dt, dt); }
+
+  /// The preintegration so far (a copy).
+  CalibratedPreintegratedRotation result() const;
+  /// Total time added [s].
+  double elapsed() const { return base_.elapsed(); }
+
+ private:
+  RotationPreintegrator base_;
+  Quaternion q_B_G_;
+  GyroErrorVector k_lin_;
+  bool k_is_zero_;
+  Eigen::Matrix3d A_inv_;        // A(k̄)⁻¹
+  Eigen::Matrix3d R_B_G_A_inv_;  // R_B_G A(k̄)⁻¹
+  Matrix39d J_k_ = Matrix39d::Zero();
 };
 
 /// Preintegrates the gyro record `samples` (time-ordered GyroSample rows, rates in G) over
@@ -126,5 +214,13 @@ class RotationPreintegrator {
 /// GyroIntervalCost cannot be whitened and refuses it).
 PreintegratedRotation preintegrate_gyro(std::span<const GyroSample> samples, double t_i, double t_j,
                                         const Eigen::Vector3d& bias_lin_B, const GyroModel& gyro);
+
+/// preintegrate_gyro with J_k at linearization point k_lin (CalibratedRotationPreintegrator over
+/// the same sub-intervals, the same coverage rules and errors). The rows' omega_G are the
+/// declared-calibration-corrected rates ω̃_c. Throws PreintegrationError also for the k_lin that
+/// CalibratedRotationPreintegrator rejects.
+CalibratedPreintegratedRotation preintegrate_gyro_calibrated(std::span<const GyroSample> samples, double t_i,
+                                                             double t_j, const Eigen::Vector3d& bias_lin_B,
+                                                             const GyroErrorVector& k_lin, const GyroModel& gyro);
 
 }  // namespace hamilton::batch::detail
