@@ -6,11 +6,18 @@
 //   * J_ambient · PlusJacobian = the tangent Jacobian of the shared star model (−H/σ);
 //   * zero residual at the truth for noise-free data;
 //   * whitening: at the truth with simulated noise the residuals have identity covariance.
+// The calibrated residuals (gyro error k, tracker alignment δ_S and latency dL), in addition:
+//   * at zero calibration they equal the uncalibrated costs (residuals bit for bit);
+//   * the gyro interval is zero at the truth for data simulated with a gyro error K;
+//   * latency: a simulated constant-rate rotation seen late through a misaligned tracker gives a
+//     zero residual at the true dL, δ_S and |ω × b| dL/σ without the latency; a varying rate
+//     leaves the documented ½ ω̇ dL².
 #include <hamilton/core/kinematics.hpp>
 #include <hamilton/core/manifold.hpp>
 #include "batch/body_quaternion_manifold.hpp"
 #include "batch/preintegration.hpp"
 #include "batch/residuals.hpp"
+#include <hamilton/estimation/calibration.hpp>
 #include <hamilton/estimation/models.hpp>
 
 #include <ceres/gradient_checker.h>
@@ -19,6 +26,7 @@
 
 #include <cmath>
 #include <memory>
+#include <numbers>
 #include <vector>
 
 #include "testing/random.hpp"
@@ -382,6 +390,297 @@ TEST(BiasCosts, RejectBadInput) {
   EXPECT_THROW(BiasRandomWalkCost(1e-9, std::nan("")), ResidualError);
   EXPECT_THROW(BiasPriorCost(Eigen::Vector3d::Zero(), -1.0), ResidualError);
   EXPECT_THROW(BiasPriorCost(Eigen::Vector3d(std::nan(""), 0, 0), 1.0), ResidualError);
+}
+
+// ---- calibrated gyro interval ---------------------------------------------------------------
+
+GyroErrorVector random_k(Rng& rng, double sigma) {
+  GyroErrorVector k;
+  for (int i = 0; i < 9; i += 3) k.segment<3>(i) = rng.gaussian(sigma);
+  return k;
+}
+
+TEST(CalibratedGyroIntervalCost, JacobiansMatchGradientCheckerAndAutodiff) {
+  Rng rng(931);
+  const BodyQuaternionManifold manifold;
+  for (int n = 0; n < 300; ++n) {
+    const GyroCase c = random_gyro_case(rng, 1e-4);
+    const Eigen::Vector3d b_lin = c.bias + rng.gaussian(2e-3);
+    const GyroErrorVector k_lin = random_k(rng, 0.02);
+    const CalibratedPreintegratedRotation p = preintegrate_gyro_calibrated(c.rec, c.t_i, c.t_j, b_lin, k_lin, c.gyro);
+    const CalibratedGyroIntervalCost analytic(p);
+    const auto autodiff = make_autodiff_calibrated_gyro_interval_cost(p);
+    const Quaternion qi = boxplus(c.q_i, rng.gaussian(0.3));
+    const Quaternion qj = boxplus(c.q_j, rng.gaussian(0.3));
+    const Eigen::Vector3d b = c.bias + rng.gaussian(2e-3);
+    const GyroErrorVector k = k_lin + random_k(rng, 0.01);
+    const std::vector<const double*> blocks = {qi.data(), qj.data(), b.data(), k.data()};
+    const Evaluation ea = evaluate(analytic, blocks);
+    expect_same(ea, evaluate(*autodiff, blocks), 1e-10);
+    expect_gradient_check(analytic, {&manifold, &manifold, nullptr, nullptr}, blocks, 1e-7);
+    const Eigen::Matrix3d& L = analytic.sqrt_info();
+    auto e_at = [&](const Quaternion& a, const Quaternion& bq, const Eigen::Vector3d& bias, const GyroErrorVector& kk) {
+      return Eigen::Vector3d(L * boxminus(bq, a * p.corrected(bias, kk)));
+    };
+    expect_tangent_jacobian([&](const Quaternion& x) { return e_at(x, qj, b, k); }, qi, ea.J[0], 1e-6);
+    expect_tangent_jacobian([&](const Quaternion& x) { return e_at(qi, x, b, k); }, qj, ea.J[1], 1e-6);
+    const Eigen::Matrix3d Jb =
+        testing::numeric_jacobian<3, 3>([&](const Eigen::Vector3d& x) { return e_at(qi, qj, x, k); }, b, 1e-7);
+    EXPECT_LT((ea.J[2] - Jb).cwiseAbs().maxCoeff(), 1e-6 * scale_of(ea.J[2]));
+    const Matrix39d Jk =
+        testing::numeric_jacobian<3, 9>([&](const GyroErrorVector& x) { return e_at(qi, qj, b, x); }, k, 1e-7);
+    EXPECT_LT((ea.J[3] - Jk).cwiseAbs().maxCoeff(), 1e-6 * scale_of(ea.J[3])) << "\n" << ea.J[3] << "\n" << Jk;
+  }
+}
+
+// At k = k̄ the cost is GyroIntervalCost on the same preintegration; at k̄ = 0 also on
+// preintegrate_gyro's (the same numbers): residuals bit for bit, Jacobians to rounding.
+TEST(CalibratedGyroIntervalCost, EqualsGyroIntervalCostAtZeroCalibration) {
+  Rng rng(932);
+  for (int n = 0; n < 300; ++n) {
+    const GyroCase c = random_gyro_case(rng, 1e-4);
+    const Eigen::Vector3d b_lin = c.bias + rng.gaussian(2e-3);
+    const GyroErrorVector k_lin = n % 2 == 0 ? GyroErrorVector::Zero() : random_k(rng, 0.01);
+    const CalibratedPreintegratedRotation p = preintegrate_gyro_calibrated(c.rec, c.t_i, c.t_j, b_lin, k_lin, c.gyro);
+    const PreintegratedRotation plain =
+        n % 2 == 0 ? preintegrate_gyro(c.rec, c.t_i, c.t_j, b_lin, c.gyro) : p.rotation;
+    const Quaternion qi = boxplus(c.q_i, rng.gaussian(0.3));
+    const Quaternion qj = boxplus(c.q_j, rng.gaussian(0.3));
+    const Eigen::Vector3d b = c.bias + rng.gaussian(2e-3);
+    const Evaluation ec = evaluate(CalibratedGyroIntervalCost(p), {qi.data(), qj.data(), b.data(), k_lin.data()});
+    const Evaluation eu = evaluate(GyroIntervalCost(plain), {qi.data(), qj.data(), b.data()});
+    EXPECT_EQ(ec.r, eu.r);
+    for (std::size_t i = 0; i < 3; ++i) {
+      EXPECT_LT((ec.J[i] - eu.J[i]).cwiseAbs().maxCoeff(), 1e-12 * scale_of(eu.J[i])) << "block " << i;
+    }
+  }
+}
+
+// Data from a gyro with error K: ω̃ = (I + K) ω̄_G + b_G. The cost is zero at the truth (k = K,
+// b_B = R_B_G (I + K)⁻¹ b_G) when linearized there, and second order off it when linearized at 0.
+TEST(CalibratedGyroIntervalCost, IsZeroAtTheTruthForDataWithAGyroError) {
+  Rng rng(933);
+  for (int n = 0; n < 300; ++n) {
+    const GyroCase c = random_gyro_case(rng, 1e-4);  // c.rec's rates are used as the true ω̄_G
+    const GyroErrorVector k_true = random_k(rng, 2e-3);
+    const Eigen::Matrix3d A = Eigen::Matrix3d::Identity() + gyro_error_matrix(k_true);
+    const Eigen::Vector3d b_G = rng.gaussian(1e-3);
+    std::vector<GyroSample> measured = c.rec;
+    for (GyroSample& s : measured) s.omega_G = A * s.omega_G + b_G;
+    const Eigen::Vector3d b_B = rotate(c.gyro.q_B_G, Eigen::Vector3d(A.inverse() * b_G));
+    // Truth: the core's exact steps with the true rate ω̄_B = R_B_G ω̄_G.
+    Quaternion q_j = c.q_i;
+    for (std::size_t k = 1; k < c.rec.size(); ++k) {
+      const double a = std::max(c.rec[k - 1].t, c.t_i), e = std::min(c.rec[k].t, c.t_j);
+      if (e > a) q_j = propagate(q_j, Eigen::Vector3d(rotate(c.gyro.q_B_G, c.rec[k].omega_G)), e - a);
+    }
+    const auto exact = preintegrate_gyro_calibrated(measured, c.t_i, c.t_j, b_B, k_true, c.gyro);
+    const CalibratedGyroIntervalCost cost(exact);
+    const Eigen::Vector3d r = evaluate(cost, {c.q_i.data(), q_j.data(), b_B.data(), k_true.data()}).r;
+    EXPECT_LT((cost.sqrt_info().inverse() * r).norm(), 1e-13);
+    const auto at_zero = preintegrate_gyro_calibrated(measured, c.t_i, c.t_j, b_B, GyroErrorVector::Zero(), c.gyro);
+    const CalibratedGyroIntervalCost cost0(at_zero);
+    const Eigen::Vector3d e0 =
+        cost0.sqrt_info().inverse() * evaluate(cost0, {c.q_i.data(), q_j.data(), b_B.data(), k_true.data()}).r;
+    EXPECT_LT(e0.norm(), 0.05 * (at_zero.J_dtheta_k * k_true).norm());
+  }
+}
+
+// ---- calibrated star -------------------------------------------------------------------------
+
+TEST(CalibratedStarCost, JacobiansMatchGradientCheckerAndAutodiff) {
+  Rng rng(941);
+  const BodyQuaternionManifold manifold;
+  for (int n = 0; n < 300; ++n) {
+    const StarCase c = random_star(rng, 1e-4, 1e-3);
+    const Eigen::Vector3d omega = rng.gaussian(0.05);
+    const Quaternion q = boxplus(c.q_true, rng.gaussian(0.05));
+    const Eigen::Vector3d d_S = rng.gaussian(0.01);
+    const double dL = rng.uniform(-0.3, 0.3);
+    const CalibratedStarCost analytic(c.q_B_S, c.obs, omega);
+    const auto autodiff = make_autodiff_calibrated_star_cost(c.q_B_S, c.obs, omega);
+    const std::vector<const double*> blocks = {q.data(), d_S.data(), &dL};
+    const Evaluation ea = evaluate(analytic, blocks);
+    expect_same(ea, evaluate(*autodiff, blocks), 1e-10);
+    expect_gradient_check(analytic, {&manifold, nullptr, nullptr}, blocks, 1e-7);
+    auto r_at = [&](const Quaternion& qq, const Eigen::Vector3d& dd, double ll) {
+      const Quaternion q_a = qq * Exp(Eigen::Vector3d(-omega * ll));
+      return Eigen::Vector2d(star_residual(q_a, calibrated_mounting(c.q_B_S, dd), c.obs).y / c.obs.sigma);
+    };
+    expect_tangent_jacobian([&](const Quaternion& x) { return r_at(x, d_S, dL); }, q, ea.J[0], 1e-6);
+    const Eigen::Matrix<double, 2, 3> Jd =
+        testing::numeric_jacobian<2, 3>([&](const Eigen::Vector3d& x) { return r_at(q, x, dL); }, d_S, 1e-7);
+    EXPECT_LT((ea.J[1] - Jd).cwiseAbs().maxCoeff(), 1e-6 * scale_of(ea.J[1])) << "\n" << ea.J[1] << "\n" << Jd;
+    const Eigen::Vector2d JL = (r_at(q, d_S, dL + 1e-6) - r_at(q, d_S, dL - 1e-6)) / 2e-6;
+    EXPECT_LT((ea.J[2] - RowMajor(JL)).cwiseAbs().maxCoeff(), 1e-6 * scale_of(ea.J[2])) << ea.J[2].transpose() << "\n"
+                                                                                     << JL.transpose();
+  }
+}
+
+TEST(CalibratedStarCost, EqualsStarCostAtZeroCalibration) {
+  Rng rng(942);
+  const Eigen::Vector3d zero3 = Eigen::Vector3d::Zero();
+  const double zero = 0.0;
+  for (int n = 0; n < testing::kRandomTrials; ++n) {
+    const StarCase c = random_star(rng, 1e-4, 1e-3);
+    const Quaternion q = boxplus(c.q_true, rng.gaussian(0.05));
+    const Evaluation ec = evaluate(CalibratedStarCost(c.q_B_S, c.obs, rng.gaussian(0.05)), {q.data(), zero3.data(), &zero});
+    const Evaluation eu = evaluate(StarCost(c.q_B_S, c.obs), {q.data()});
+    EXPECT_EQ(ec.r, eu.r);
+    EXPECT_LT((ec.J[0] - eu.J[0]).cwiseAbs().maxCoeff(), 1e-12 * scale_of(eu.J[0]));
+  }
+}
+
+// A body rotating at a constant rate, q(t) = q0 ⊗ Exp(ω t); the tracker (true mounting
+// q_nom ⊗ Exp(δ_S)) takes the star at t_e − dL, the row is placed at t_e. Independent of the cost's
+// own first-order model: the star direction comes from the exact q(t_e − dL).
+struct LatencyCase {
+  Quaternion q_e = Quaternion::identity();  // q(t_e)
+  Quaternion q_nom = Quaternion::identity();
+  Eigen::Vector3d omega = Eigen::Vector3d::Zero();
+  Eigen::Vector3d d_S = Eigen::Vector3d::Zero();
+  Eigen::Vector3d b_B = Eigen::Vector3d::Zero();  // the star in B at the true time
+  double dL = 0.0;
+  StarObservation obs;
+};
+
+LatencyCase random_latency_case(Rng& rng, bool perpendicular, double noise) {
+  LatencyCase c;
+  const Quaternion q0 = rng.rotation();
+  c.omega = 0.6 * std::numbers::pi / 180.0 * std::sqrt(3.0) * rng.unit_vector();  // 0.6°/s per axis on average
+  const double t_e = rng.uniform(0.0, 1000.0);
+  c.dL = rng.uniform(0.02, 0.3) * (rng.uniform(0, 1) < 0.5 ? -1 : 1);
+  c.q_nom = rng.rotation();
+  c.d_S = rng.gaussian(1e-3);
+  c.q_e = q0 * Exp(Eigen::Vector3d(c.omega * t_e));
+  const Quaternion q_true_time = q0 * Exp(Eigen::Vector3d(c.omega * (t_e - c.dL)));
+  c.b_B = perpendicular ? Eigen::Vector3d(c.omega.unitOrthogonal()) : rng.unit_vector();
+  c.obs.r_I = rotate(q_true_time, c.b_B);
+  c.obs.sigma = 1e-5;
+  const Eigen::Vector3d b_true = predict_star(q_true_time, calibrated_mounting(c.q_nom, c.d_S), c.obs.r_I);
+  const Eigen::Matrix<double, 3, 2> T = tangent_basis(b_true);
+  std::normal_distribution<double> nd(0.0, noise);
+  c.obs.b_S = (b_true + T * Eigen::Vector2d(nd(rng.engine()), nd(rng.engine()))).normalized();
+  return c;
+}
+
+TEST(CalibratedStarCost, ExplainsLatencyAndAlignmentOfASimulatedRotation) {
+  Rng rng(943);
+  for (int n = 0; n < testing::kRandomTrials; ++n) {
+    const bool perpendicular = n % 2 == 0;
+    const LatencyCase c = random_latency_case(rng, perpendicular, 0.0);
+    const CalibratedStarCost cost(c.q_nom, c.obs, c.omega);
+    const double no_latency = 0.0;
+    const Eigen::Vector3d no_alignment = Eigen::Vector3d::Zero();
+    // The true dL and δ_S: zero to rounding (exact for a constant rate).
+    const Eigen::Vector2d r = evaluate(cost, {c.q_e.data(), c.d_S.data(), &c.dL}).r;
+    EXPECT_LT(r.norm() * c.obs.sigma, 1e-13);
+    // Without the latency, the star is off by the rotation over dL: |ω × b_B| dL (|ω| dL across ω).
+    const Eigen::Vector2d r0 = evaluate(cost, {c.q_e.data(), c.d_S.data(), &no_latency}).r;
+    const double expected = (perpendicular ? c.omega.norm() : c.omega.cross(c.b_B).norm()) * std::abs(c.dL);
+    EXPECT_NEAR(r0.norm() * c.obs.sigma, expected, 1e-3 * c.omega.norm() * std::abs(c.dL)) << r0.transpose();
+    if (perpendicular) {
+      EXPECT_GT(r0.norm(), 10.0);  // 0.02 s at 0.6°/s per axis is 35 σ
+    }
+    // Without the alignment: the star is off by about |δ_S × b_S|, whatever the latency.
+    const Eigen::Vector2d rS = evaluate(cost, {c.q_e.data(), no_alignment.data(), &c.dL}).r;
+    EXPECT_NEAR(rS.norm() * c.obs.sigma, c.d_S.cross(c.obs.b_S).norm(), 1e-2 * c.d_S.norm());
+  }
+}
+
+// With star noise σ: χ² of the residual at the true calibration has mean 2 (two axes), and with
+// the latency left out |r| is |ω| dL/σ to within the noise, for a star across ω.
+TEST(CalibratedStarCost, LatencyResidualIsAtNoiseLevelWithNoise) {
+  Rng rng(944);
+  const int trials = 4000;
+  double chi2 = 0.0;
+  for (int n = 0; n < trials; ++n) {
+    const LatencyCase c = random_latency_case(rng, true, 1e-5);
+    const CalibratedStarCost cost(c.q_nom, c.obs, c.omega);
+    const double no_latency = 0.0;
+    chi2 += evaluate(cost, {c.q_e.data(), c.d_S.data(), &c.dL}).r.squaredNorm() / trials;
+    // |ω| dL/σ is 35 to 550 here; the noise moves |r| by N(0, 1) along the signal.
+    const double signal = c.omega.norm() * std::abs(c.dL) / c.obs.sigma;
+    EXPECT_NEAR(evaluate(cost, {c.q_e.data(), c.d_S.data(), &no_latency}).r.norm(), signal, 6.0);
+  }
+  EXPECT_NEAR(chi2, 2.0, 5.0 * 2.0 / std::sqrt(trials));
+}
+
+// The rate is taken at t_e: a rate that changes about a fixed axis u, ω(t) = (w0 + a t) u, leaves
+// ½ a dL² about u unexplained at the true latency (the model's documented error term).
+TEST(CalibratedStarCost, VaryingRateLeavesHalfRateChangeTimesLatencySquared) {
+  Rng rng(945);
+  for (int n = 0; n < 200; ++n) {
+    const Quaternion q0 = rng.rotation();
+    const Eigen::Vector3d u = rng.unit_vector();
+    const double w0 = rng.uniform(-0.02, 0.02), a = rng.uniform(1e-4, 1e-3) * (n % 2 ? 1 : -1);
+    const double t_e = rng.uniform(10.0, 20.0), dL = rng.uniform(0.1, 0.3);
+    auto q_at = [&](double t) { return q0 * Exp(Eigen::Vector3d(u * (w0 * t + 0.5 * a * t * t))); };
+    StarObservation obs;
+    obs.sigma = 1e-5;
+    obs.r_I = rotate(q_at(t_e - dL), Eigen::Vector3d(u.unitOrthogonal()));
+    const Quaternion q_B_S = rng.rotation();
+    obs.b_S = predict_star(q_at(t_e - dL), q_B_S, obs.r_I);
+    const CalibratedStarCost cost(q_B_S, obs, u * (w0 + a * t_e));
+    const Eigen::Vector3d d_S = Eigen::Vector3d::Zero();
+    const Quaternion q_e = q_at(t_e);
+    const Eigen::Vector2d r = evaluate(cost, {q_e.data(), d_S.data(), &dL}).r;
+    EXPECT_NEAR(r.norm() * obs.sigma, 0.5 * std::abs(a) * dL * dL, 1e-2 * 0.5 * std::abs(a) * dL * dL);
+  }
+}
+
+TEST(CalibratedStarCost, RejectsBadInput) {
+  StarObservation obs;
+  obs.sigma = 1e-5;
+  EXPECT_NO_THROW(CalibratedStarCost(Quaternion::identity(), obs, Eigen::Vector3d::Zero()));
+  EXPECT_THROW(CalibratedStarCost(Quaternion::identity(), obs, Eigen::Vector3d(std::nan(""), 0, 0)), ResidualError);
+  EXPECT_THROW(CalibratedStarCost(Quaternion::from_xyzw(0, 0, 0, 2), obs, Eigen::Vector3d::Zero()), ResidualError);
+  StarObservation bad = obs;
+  bad.sigma = 0.0;
+  EXPECT_THROW(make_autodiff_calibrated_star_cost(Quaternion::identity(), bad, Eigen::Vector3d::Zero()), ResidualError);
+  const CalibratedStarCost cost(Quaternion::identity(), obs, Eigen::Vector3d(0.01, 0, 0));
+  const Eigen::Vector4d zero = Eigen::Vector4d::Zero();
+  const Eigen::Vector3d d_S = Eigen::Vector3d::Zero();
+  const double dL = 0.0;
+  const double* blocks[] = {zero.data(), d_S.data(), &dL};
+  Eigen::Vector2d r;
+  EXPECT_FALSE(cost.Evaluate(blocks, r.data(), nullptr));
+}
+
+// ---- calibration priors ----------------------------------------------------------------------
+
+TEST(CalibrationPriorCost, IsWhitenedPerElementWithItsJacobian) {
+  Rng rng(951);
+  for (int n = 0; n < 300; ++n) {
+    const int size = n % 3 == 0 ? 1 : (n % 3 == 1 ? 3 : 9);
+    Eigen::VectorXd prior(size), sigma(size), x(size);
+    for (int i = 0; i < size; ++i) {
+      prior[i] = rng.uniform(-1e-3, 1e-3);
+      sigma[i] = std::pow(10.0, rng.uniform(-6, -1));
+      x[i] = prior[i] + sigma[i] * rng.uniform(-3, 3);
+    }
+    const CalibrationPriorCost cost(prior, sigma);
+    ASSERT_EQ(cost.num_residuals(), size);
+    ASSERT_EQ(cost.parameter_block_sizes(), std::vector<int32_t>{size});
+    const Evaluation e = evaluate(cost, {x.data()});
+    for (int i = 0; i < size; ++i) {
+      EXPECT_NEAR(e.r[i], (x[i] - prior[i]) / sigma[i], 1e-9);
+      for (int j = 0; j < size; ++j) EXPECT_EQ(e.J[0](i, j), i == j ? 1.0 / sigma[i] : 0.0);
+    }
+    expect_gradient_check(cost, {nullptr}, {x.data()}, 1e-7);
+  }
+  const GyroCalibrationPrior gp{2e-4, 5e-4};
+  const GyroErrorVector s = gyro_error_prior_sigma(gp);
+  for (int i = 0; i < 9; ++i) EXPECT_EQ(s[i], i % 4 == 0 ? 2e-4 : 5e-4) << i;  // diagonal: 0, 4, 8
+}
+
+TEST(CalibrationPriorCost, RejectsBadInput) {
+  const Eigen::VectorXd three = Eigen::Vector3d(1e-3, 1e-3, 1e-3);
+  EXPECT_NO_THROW(CalibrationPriorCost(Eigen::Vector3d::Zero(), three));
+  EXPECT_THROW(CalibrationPriorCost(Eigen::VectorXd(), Eigen::VectorXd()), ResidualError);
+  EXPECT_THROW(CalibrationPriorCost(Eigen::Vector2d::Zero(), three), ResidualError);
+  EXPECT_THROW(CalibrationPriorCost(Eigen::Vector3d::Zero(), Eigen::Vector3d(1e-3, 0.0, 1e-3)), ResidualError);
+  EXPECT_THROW(CalibrationPriorCost(Eigen::Vector3d(0, std::nan(""), 0), three), ResidualError);
 }
 
 }  // namespace

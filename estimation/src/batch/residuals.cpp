@@ -133,6 +133,160 @@ std::unique_ptr<ceres::CostFunction> make_autodiff_gyro_interval_cost(const Prei
       new GyroIntervalFunctor(preintegrated));
 }
 
+// ---- Calibrated residuals --------------------------------------------------------------------
+
+CalibratedStarCost::CalibratedStarCost(const Quaternion& q_B_S_nominal, const StarObservation& obs,
+                                       const Eigen::Vector3d& omega_B)
+    : q_B_S_nominal_(q_B_S_nominal), obs_(obs), omega_B_(omega_B) {
+  check_star_inputs(q_B_S_nominal, obs);
+  if (!omega_B.allFinite()) throw ResidualError("calibrated star cost: the body rate must be finite");
+}
+
+bool CalibratedStarCost::Evaluate(double const* const* parameters, double* residuals, double** jacobians) const {
+  const double norm = Eigen::Map<const Eigen::Vector4d>(parameters[0]).norm();
+  const std::optional<Quaternion> q_I_B = load_attitude(parameters[0]);
+  if (!q_I_B) return false;
+  const Eigen::Map<const Eigen::Vector3d> delta_S(parameters[1]);
+  const double dL = parameters[2][0];
+  if (!(delta_S.allFinite() && std::isfinite(dL))) return false;
+
+  // Products with Exp(0) = [0, 0, 0, 1] are exact, so at δ_S = 0, dL = 0 this is StarCost's
+  // arithmetic; renormalizing q_B_S would break that for a change of an ulp.
+  const Eigen::Vector3d rot_L = -omega_B_ * dL;
+  const Quaternion dq_L = Exp(rot_L);
+  const Quaternion q_a = *q_I_B * dq_L;
+  const Quaternion q_B_S = q_B_S_nominal_ * Exp(Eigen::Vector3d(delta_S));
+  const StarResidual s = star_residual(q_a, q_B_S, obs_);
+  const double inv_sigma = 1.0 / obs_.sigma;
+  Eigen::Map<Eigen::Vector2d>{residuals} = s.y * inv_sigma;
+
+  if (jacobians == nullptr) return true;
+  // Every block moves q_a or q_B_S on the right. H maps a right perturbation of q_a to −δy, and
+  // H R(q_B_S) one of q_B_S: H = T_mᵀ R(q_B_S)ᵀ [b_B]× = T_mᵀ [b_pred_S]× R(q_B_S)ᵀ.
+  if (jacobians[0] != nullptr) {
+    // q_I_B ⊗ Exp(δθ) ⊗ Exp(rot_L) = q_a ⊗ Exp(R_Lᵀ δθ).
+    const Eigen::Matrix<double, 2, 3> J = -inv_sigma * s.H * to_rotation_matrix(dq_L).transpose();
+    Eigen::Map<AmbientJacobian<2>>{jacobians[0]} = to_ambient<2>(J, *q_I_B, norm);
+  }
+  if (jacobians[1] != nullptr) {
+    const Eigen::Matrix<double, 2, 3> J =
+        -inv_sigma * s.H * to_rotation_matrix(q_B_S) * right_jacobian(Eigen::Vector3d(delta_S));
+    Eigen::Map<Eigen::Matrix<double, 2, 3, Eigen::RowMajor>>{jacobians[1]} = J;
+  }
+  if (jacobians[2] != nullptr) {
+    Eigen::Map<Eigen::Vector2d>{jacobians[2]} = inv_sigma * s.H * omega_B_;
+  }
+  return true;
+}
+
+CalibratedStarFunctor::CalibratedStarFunctor(const Quaternion& q_B_S_nominal_in, const StarObservation& obs,
+                                             const Eigen::Vector3d& omega_B_in)
+    : q_B_S_nominal(q_B_S_nominal_in),
+      b_S(obs.b_S),
+      r_I(obs.r_I),
+      T_m(tangent_basis(obs.b_S)),
+      sigma(obs.sigma),
+      omega_B(omega_B_in) {
+  check_star_inputs(q_B_S_nominal_in, obs);
+  if (!omega_B_in.allFinite()) throw ResidualError("calibrated star cost: the body rate must be finite");
+}
+
+std::unique_ptr<ceres::CostFunction> make_autodiff_calibrated_star_cost(const Quaternion& q_B_S_nominal,
+                                                                        const StarObservation& obs,
+                                                                        const Eigen::Vector3d& omega_B) {
+  return std::make_unique<ceres::AutoDiffCostFunction<CalibratedStarFunctor, 2, 4, 3, 1>>(
+      new CalibratedStarFunctor(q_B_S_nominal, obs, omega_B));
+}
+
+CalibratedGyroIntervalCost::CalibratedGyroIntervalCost(const CalibratedPreintegratedRotation& preintegrated)
+    : pre_(preintegrated), L_(sqrt_information(preintegrated.rotation.covariance)) {}
+
+bool CalibratedGyroIntervalCost::Evaluate(double const* const* parameters, double* residuals,
+                                          double** jacobians) const {
+  const double norm_i = Eigen::Map<const Eigen::Vector4d>(parameters[0]).norm();
+  const double norm_j = Eigen::Map<const Eigen::Vector4d>(parameters[1]).norm();
+  const std::optional<Quaternion> q_i = load_attitude(parameters[0]);
+  const std::optional<Quaternion> q_j = load_attitude(parameters[1]);
+  if (!q_i || !q_j) return false;
+  const Eigen::Map<const Eigen::Vector3d> b(parameters[2]);
+  const Eigen::Map<const GyroErrorVector> k(parameters[3]);
+  if (!(b.allFinite() && k.allFinite())) return false;
+
+  const PreintegratedRotation& p = pre_.rotation;
+  const Eigen::Vector3d phi = p.J_dtheta_b * (b - p.bias_lin_B) + pre_.J_dtheta_k * (k - pre_.k_lin);
+  const Quaternion dq_c = boxplus(p.delta_q, phi);
+  const Eigen::Vector3d e = boxminus(*q_j, *q_i * dq_c);
+  Eigen::Map<Eigen::Vector3d>{residuals} = L_ * e;
+
+  if (jacobians == nullptr) return true;
+  // As GyroIntervalCost; k moves φ exactly as the bias does, through J_k instead of J_b.
+  const Eigen::Matrix3d J_e_pred = J_boxminus_q0(e);
+  if (jacobians[0] != nullptr) {
+    const Eigen::Matrix3d J_e_dtheta_i = J_e_pred * to_rotation_matrix(dq_c).transpose();
+    Eigen::Map<AmbientJacobian<3>>{jacobians[0]} = to_ambient<3>(L_ * J_e_dtheta_i, *q_i, norm_i);
+  }
+  if (jacobians[1] != nullptr) {
+    const Eigen::Matrix3d J_e_dtheta_j = J_boxminus_q1(e);
+    Eigen::Map<AmbientJacobian<3>>{jacobians[1]} = to_ambient<3>(L_ * J_e_dtheta_j, *q_j, norm_j);
+  }
+  if (jacobians[2] == nullptr && jacobians[3] == nullptr) return true;
+  const Eigen::Matrix3d J_e_phi = J_e_pred * J_boxplus_dtheta(phi);
+  if (jacobians[2] != nullptr) {
+    Eigen::Map<Jacobian33>{jacobians[2]} = L_ * J_e_phi * p.J_dtheta_b;
+  }
+  if (jacobians[3] != nullptr) {
+    Eigen::Map<Eigen::Matrix<double, 3, 9, Eigen::RowMajor>>{jacobians[3]} = L_ * J_e_phi * pre_.J_dtheta_k;
+  }
+  return true;
+}
+
+CalibratedGyroIntervalFunctor::CalibratedGyroIntervalFunctor(const CalibratedPreintegratedRotation& preintegrated)
+    : delta_q(preintegrated.rotation.delta_q),
+      J_dtheta_b(preintegrated.rotation.J_dtheta_b),
+      bias_lin_B(preintegrated.rotation.bias_lin_B),
+      J_dtheta_k(preintegrated.J_dtheta_k),
+      k_lin(preintegrated.k_lin),
+      L(sqrt_information(preintegrated.rotation.covariance)) {}
+
+std::unique_ptr<ceres::CostFunction> make_autodiff_calibrated_gyro_interval_cost(
+    const CalibratedPreintegratedRotation& preintegrated) {
+  return std::make_unique<ceres::AutoDiffCostFunction<CalibratedGyroIntervalFunctor, 3, 4, 4, 3, 9>>(
+      new CalibratedGyroIntervalFunctor(preintegrated));
+}
+
+CalibrationPriorCost::CalibrationPriorCost(const Eigen::VectorXd& x_prior, const Eigen::VectorXd& sigma)
+    : x_prior_(x_prior) {
+  if (x_prior.size() < 1 || x_prior.size() != sigma.size()) {
+    throw ResidualError("calibration prior cost: the prior and its sigmas must have the same size >= 1");
+  }
+  if (!x_prior.allFinite()) throw ResidualError("calibration prior cost: the prior mean must be finite");
+  if (!(sigma.allFinite() && (sigma.array() > 0.0).all())) {
+    throw ResidualError("calibration prior cost: every sigma must be finite and > 0");
+  }
+  inv_sigma_ = sigma.cwiseInverse();
+  const int n = static_cast<int>(x_prior.size());
+  set_num_residuals(n);
+  mutable_parameter_block_sizes()->push_back(n);
+}
+
+bool CalibrationPriorCost::Evaluate(double const* const* parameters, double* residuals, double** jacobians) const {
+  const Eigen::Index n = x_prior_.size();
+  const Eigen::Map<const Eigen::VectorXd> x(parameters[0], n);
+  Eigen::Map<Eigen::VectorXd>(residuals, n) = inv_sigma_.cwiseProduct(x - x_prior_);
+  if (jacobians != nullptr && jacobians[0] != nullptr) {
+    Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>> J(jacobians[0], n, n);
+    J.setZero();
+    J.diagonal() = inv_sigma_;
+  }
+  return true;
+}
+
+GyroErrorVector gyro_error_prior_sigma(const GyroCalibrationPrior& prior) {
+  GyroErrorVector sigma = GyroErrorVector::Constant(prior.sigma_misalignment);
+  sigma[0] = sigma[4] = sigma[8] = prior.sigma_scale_factor;
+  return sigma;
+}
+
 // ---- Bias residuals --------------------------------------------------------------------------
 
 BiasRandomWalkCost::BiasRandomWalkCost(double rrw, double dt) {

@@ -6,7 +6,11 @@
 // Parameter blocks (all SI):
 //   * attitude q_I_B: 4 doubles in OUR storage order [x, y, z, w], on BodyQuaternionManifold
 //     (body_quaternion_manifold.hpp): tangent δθ with q_true = q ⊗ Exp(δθ) (body frame, full angle [rad]);
-//   * gyro bias b_B: 3 doubles [rad/s] in the body frame (Euclidean).
+//   * gyro bias b_B: 3 doubles [rad/s] in the body frame (Euclidean);
+//   * calibration (Euclidean, each one constant block for the span): the remaining gyro error
+//     k ∈ ℝ⁹ (row-major δK, dimensionless, preintegration.hpp); per tracker the alignment error
+//     δ_S ∈ ℝ³ (rotation vector in S [rad]: q_B_S = q_B_S,nominal ⊗ Exp(δ_S)) and the remaining
+//     latency dL ∈ ℝ [s] (a row placed at t_e = tag − declared latency was truly taken at t_e − dL).
 //
 // Every residual is WHITENED: at the true parameters and with measurement noise as modelled, it is
 // a zero-mean vector with identity covariance, so the Ceres cost ½|r|² is ½ χ².
@@ -22,7 +26,7 @@
 // the radial direction has no effect). That is what lets the autodiff versions, which also
 // normalize first, agree with the analytic ones in the ambient space.
 //
-// The autodiff versions (StarFunctor, GyroIntervalFunctor) use the core's templated Exp, Log, ⊞,
+// The autodiff versions (StarFunctor, GyroIntervalFunctor and their Calibrated* twins) use the core's templated Exp, Log, ⊞,
 // ⊟ and transform with ceres::Jet; they exist to cross-check the analytic Jacobians and to
 // benchmark them (bench/residuals_bench.cpp). The solver uses the analytic costs.
 #pragma once
@@ -37,6 +41,8 @@
 #include <ceres/sized_cost_function.h>
 
 #include <Eigen/Core>
+
+#include <hamilton/estimation/calibration.hpp>
 
 #include <memory>
 #include <optional>
@@ -166,6 +172,142 @@ struct GyroIntervalFunctor {
 
 /// ceres::AutoDiffCostFunction over GyroIntervalFunctor (residual 3; blocks 4, 4, 3).
 std::unique_ptr<ceres::CostFunction> make_autodiff_gyro_interval_cost(const PreintegratedRotation& preintegrated);
+
+// ---------------------------------------------------------------------------------------------
+// Calibrated residuals (in-flight calibration; docs/batch.md, "Calibration residuals")
+// ---------------------------------------------------------------------------------------------
+
+/// A star seen by a tracker whose alignment error δ_S and remaining latency dL are estimated:
+///   q_a      = q_I_B ⊗ Exp(−ω_B dL)              (the attitude at the true exposure time)
+///   q_B_S    = q_B_S,nominal ⊗ Exp(δ_S)          (not renormalized: unit to rounding)
+///   b_pred_S = transform(q_B_S, transform(q_a, r_I))
+///   r        = T_mᵀ (b_S − b_pred_S) / σ = star_residual(q_a, q_B_S, obs).y / σ ∈ ℝ².
+/// q_I_B is the attitude block of the exposure's epoch t_e; the true time is t_e − dL. ω_B [rad/s]
+/// is the body rate at t_e, a constant of the residual (from the gyro, bias-corrected); with
+/// q(t_e − dL) = q(t_e) ⊗ Exp(−∫ ω) the model is exact for a constant rate and in error by
+/// ½ ω̇ dL² + O(dL³) [rad] otherwise, and an error δω of the given rate enters as δω dL, a product
+/// of two small errors. At δ_S = 0, dL = 0 the residual is StarCost's, bit for bit.
+/// Tangent Jacobians (H of star_residual at (q_a, q_B_S), R_L = R(Exp(−ω_B dL))):
+///   ∂r/∂δθ  = −H R_Lᵀ / σ               (right perturbation of q_I_B)
+///   ∂r/∂δ_S = −H R(q_B_S) J_r(δ_S) / σ  (δ_S is Euclidean: Exp(δ_S + ε) = Exp(δ_S) Exp(J_r(δ_S) ε))
+///   ∂r/∂dL  =  H ω_B / σ                (exact: Exp(−ω(dL + ε)) = Exp(−ω dL) Exp(−ω ε))
+/// Parameter blocks: q_I_B (4), δ_S (3) [rad], dL (1) [s]. Preconditions (ResidualError): those
+/// of StarCost for q_B_S_nominal and obs, and a finite omega_B.
+class CalibratedStarCost final : public ceres::SizedCostFunction<2, 4, 3, 1> {
+ public:
+  CalibratedStarCost(const Quaternion& q_B_S_nominal, const StarObservation& obs, const Eigen::Vector3d& omega_B);
+  bool Evaluate(double const* const* parameters, double* residuals, double** jacobians) const override;
+
+ private:
+  Quaternion q_B_S_nominal_;
+  StarObservation obs_;
+  Eigen::Vector3d omega_B_;
+};
+
+/// The same residual as CalibratedStarCost as a templated functor for
+/// ceres::AutoDiffCostFunction<·, 2, 4, 3, 1>.
+struct CalibratedStarFunctor {
+  CalibratedStarFunctor(const Quaternion& q_B_S_nominal, const StarObservation& obs, const Eigen::Vector3d& omega_B);
+
+  template <typename T>
+  bool operator()(const T* q_I_B_xyzw, const T* delta_S, const T* latency, T* residual) const {
+    const std::optional<QuaternionT<T>> q_I_B = load_attitude(q_I_B_xyzw);
+    if (!q_I_B) return false;
+    const Eigen::Matrix<T, 3, 1> rot_L = -omega_B.cast<T>() * latency[0];
+    const QuaternionT<T> q_a = *q_I_B * Exp(rot_L);
+    const Eigen::Matrix<T, 3, 1> d_S(delta_S[0], delta_S[1], delta_S[2]);
+    const QuaternionT<T> q_B_S = q_B_S_nominal.cast<T>() * Exp(d_S);
+    const Eigen::Matrix<T, 3, 1> b_B = transform(q_a, Eigen::Matrix<T, 3, 1>(r_I.cast<T>()));
+    const Eigen::Matrix<T, 3, 1> b_pred_S = transform(q_B_S, b_B);
+    const Eigen::Matrix<T, 2, 1> y = T_m.transpose().cast<T>() * (b_S.cast<T>() - b_pred_S);
+    Eigen::Map<Eigen::Matrix<T, 2, 1>>{residual} = y / T(sigma);
+    return true;
+  }
+
+  Quaternion q_B_S_nominal;
+  Eigen::Vector3d b_S;
+  Eigen::Vector3d r_I;
+  Eigen::Matrix<double, 3, 2> T_m;
+  double sigma;
+  Eigen::Vector3d omega_B;
+};
+
+/// ceres::AutoDiffCostFunction over CalibratedStarFunctor (residual 2; blocks 4, 3, 1).
+std::unique_ptr<ceres::CostFunction> make_autodiff_calibrated_star_cost(const Quaternion& q_B_S_nominal,
+                                                                        const StarObservation& obs,
+                                                                        const Eigen::Vector3d& omega_B);
+
+/// GyroIntervalCost with the remaining gyro error k as a fourth block (preintegration.hpp):
+///   φ    = J_b (b − b̄) + J_k (k − k̄),   Δq_c = Δq_ij(b̄, k̄) ⊗ Exp(φ)
+///   e    = boxminus(q_j, q_i ⊗ Δq_c),    r = L e,   L = sqrt_information(Σ_ij)
+/// Tangent Jacobians: those of GyroIntervalCost with φ in place of φ_b, and
+///   ∂e/∂k = −J_l⁻¹(e) J_r(φ) J_k.
+/// Parameter blocks: q_I_B at t_i (4), q_I_B at t_j (4), bias b_B (3), k (9). At k = k̄ it is
+/// GyroIntervalCost on preintegrated.rotation (bit for bit when k̄ = 0). Throws ResidualError if
+/// Σ_ij is not positive definite.
+class CalibratedGyroIntervalCost final : public ceres::SizedCostFunction<3, 4, 4, 3, 9> {
+ public:
+  explicit CalibratedGyroIntervalCost(const CalibratedPreintegratedRotation& preintegrated);
+  bool Evaluate(double const* const* parameters, double* residuals, double** jacobians) const override;
+  const CalibratedPreintegratedRotation& preintegrated() const { return pre_; }
+  /// L = sqrt_information(Σ_ij): the whitening applied to e.
+  const Eigen::Matrix3d& sqrt_info() const { return L_; }
+
+ private:
+  CalibratedPreintegratedRotation pre_;
+  Eigen::Matrix3d L_;
+};
+
+/// The same residual as CalibratedGyroIntervalCost as a templated functor for
+/// ceres::AutoDiffCostFunction<·, 3, 4, 4, 3, 9>.
+struct CalibratedGyroIntervalFunctor {
+  explicit CalibratedGyroIntervalFunctor(const CalibratedPreintegratedRotation& preintegrated);
+
+  template <typename T>
+  bool operator()(const T* q_i_xyzw, const T* q_j_xyzw, const T* bias_B, const T* k, T* residual) const {
+    const std::optional<QuaternionT<T>> q_i = load_attitude(q_i_xyzw);
+    const std::optional<QuaternionT<T>> q_j = load_attitude(q_j_xyzw);
+    if (!q_i || !q_j) return false;
+    const Eigen::Map<const Eigen::Matrix<T, 3, 1>> b(bias_B);
+    const Eigen::Map<const Eigen::Matrix<T, 9, 1>> kk(k);
+    const Eigen::Matrix<T, 3, 1> phi =
+        J_dtheta_b.cast<T>() * (b - bias_lin_B.cast<T>()) + J_dtheta_k.cast<T>() * (kk - k_lin.cast<T>());
+    const QuaternionT<T> dq_c = boxplus(delta_q.cast<T>(), phi);
+    const Eigen::Matrix<T, 3, 1> e = boxminus(*q_j, *q_i * dq_c);
+    Eigen::Map<Eigen::Matrix<T, 3, 1>>{residual} = L.cast<T>() * e;
+    return true;
+  }
+
+  Quaternion delta_q;
+  Eigen::Matrix3d J_dtheta_b;
+  Eigen::Vector3d bias_lin_B;
+  Matrix39d J_dtheta_k;
+  GyroErrorVector k_lin;
+  Eigen::Matrix3d L;
+};
+
+/// ceres::AutoDiffCostFunction over CalibratedGyroIntervalFunctor (residual 3; blocks 4, 4, 3, 9).
+std::unique_ptr<ceres::CostFunction> make_autodiff_calibrated_gyro_interval_cost(
+    const CalibratedPreintegratedRotation& preintegrated);
+
+/// A Gaussian prior on one Euclidean calibration block of size n ≥ 1 (k: 9, δ_S: 3, dL: 1),
+/// independent per element, N(x_prior_i, σ_i²):
+///   r_i = (x_i − x_prior_i) / σ_i,   ∂r/∂x = diag(1/σ_i).
+/// Parameter block: x (n). Throws ResidualError unless the sizes agree, n ≥ 1, x_prior is finite
+/// and every σ_i is finite and > 0. Units are the block's.
+class CalibrationPriorCost final : public ceres::CostFunction {
+ public:
+  CalibrationPriorCost(const Eigen::VectorXd& x_prior, const Eigen::VectorXd& sigma);
+  bool Evaluate(double const* const* parameters, double* residuals, double** jacobians) const override;
+
+ private:
+  Eigen::VectorXd x_prior_;
+  Eigen::VectorXd inv_sigma_;
+};
+
+/// The prior σ of each element of k for GyroCalibrationPrior: sigma_scale_factor on the diagonal
+/// of δK (k[0], k[4], k[8]), sigma_misalignment elsewhere (dimensionless).
+GyroErrorVector gyro_error_prior_sigma(const GyroCalibrationPrior& prior);
 
 // ---------------------------------------------------------------------------------------------
 // Bias residuals
