@@ -85,7 +85,11 @@ int check_output_dir(const SimulateOptions& o) {
 
 int run_simulate(const SimulateOptions& o) {
   if (o.list) {
-    for (const std::string& n : sim::builtin_scenario_names()) fmt::print("{:<14} {}\n", n, sim::builtin_scenario_description(n));
+    std::size_t width = 0;
+    for (const std::string& n : sim::builtin_scenario_names()) width = std::max(width, n.size());
+    for (const std::string& n : sim::builtin_scenario_names()) {
+      fmt::print("{:<{}}  {}\n", n, width, sim::builtin_scenario_description(n));
+    }
     return 0;
   }
   if (o.scenario.empty()) {
