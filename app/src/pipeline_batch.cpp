@@ -21,7 +21,6 @@
 #include <limits>
 #include <map>
 #include <optional>
-#include <set>
 #include <tuple>
 #include <utility>
 
@@ -242,12 +241,8 @@ class ChunkWriter {
   void write(const batch::BatchChunk& chunk, double until, WindowReader& data) {
     epochs_ += chunk.epochs.size();
     write_rows(chunk, data.gyro());
-    std::set<std::tuple<double, std::size_t, std::size_t>> edited;
     std::map<std::tuple<double, std::size_t, std::size_t>, const batch::EditRecord*> edit_of;
-    for (const batch::EditRecord& e : chunk.edits) {
-      edited.insert({e.t, e.tracker, e.index});
-      edit_of[{e.t, e.tracker, e.index}] = &e;
-    }
+    for (const batch::EditRecord& e : chunk.edits) edit_of[{e.t, e.tracker, e.index}] = &e;
     std::vector<StarVerdict> log;
     std::size_t k = 0, stars = 0;
     for (const StarExposure& e : data.exposures()) {
@@ -257,8 +252,9 @@ class ChunkWriter {
       if (chunk.epochs.empty() || chunk.epochs[k].t != e.t) continue;
       verdicts(e, chunk.epochs[k].q_I_B, edit_of, log);
     }
-    result_.stars_rejected += edited.size();
-    result_.stars_used += stars - std::min(stars, edited.size());
+    // Counted once per star, as the map's keys are.
+    result_.stars_rejected += edit_of.size();
+    result_.stars_used += stars - std::min(stars, edit_of.size());
     if (!options_.collect_residuals) return;
     std::vector<StarVerdict>& left_out = data.left_out();
     const auto later = std::stable_partition(left_out.begin(), left_out.end(), [until](const StarVerdict& v) { return v.t < until; });

@@ -13,7 +13,7 @@
 #include <hamilton/sim/simulate.hpp>
 
 #include "../testing/synthetic_catalog.hpp"
-#include "testing/mekf_simulation.hpp"
+#include "testing/sim_dataset.hpp"
 
 #include <gtest/gtest.h>
 
@@ -119,13 +119,8 @@ TEST(KnownCalibration, LatenciesShiftAndReorderTheExposures) {
   cfg.trackers = {SimTracker{}, SimTracker{Quaternion::from_xyzw(0.0, std::sqrt(0.5), 0.0, std::sqrt(0.5)), 4e-5}};
   const SimData d = simulate(cfg, 5u);
   const double latency[2] = {0.3, -0.2};
-  io::Dataset data;
-  const MekfParameters p = params_for(cfg, 1e-4);
-  data.info.epoch = "2026-03-20T00:00:00Z";
-  data.info.reference_frame = "ICRF";
-  data.info.gyro = p.gyro;
-  data.info.trackers = p.trackers;
-  data.gyro = d.gyro;
+  io::Dataset data = dataset_of(cfg, d);
+  data.exposures.clear();
   std::set<double> true_times;
   for (const StarExposure& e : d.exposures) {
     if (e.t < 1.0 || e.t > cfg.duration - 1.0) continue;  // every corrected time inside the gyro record

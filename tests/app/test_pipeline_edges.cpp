@@ -17,7 +17,7 @@
 #include <string>
 #include <vector>
 
-#include "testing/mekf_simulation.hpp"
+#include "testing/sim_dataset.hpp"
 
 namespace hamilton {
 namespace {
@@ -26,14 +26,7 @@ io::Dataset dataset_with_stars_outside_the_gyro(std::size_t& outside_stars, doub
   SimConfig cfg;
   cfg.duration = 120.0;
   const SimData d = simulate(cfg, 11u);
-  io::Dataset data;
-  const MekfParameters p = params_for(cfg, 1e-4);
-  data.info.epoch = "2026-03-20T00:00:00Z";
-  data.info.reference_frame = "ICRF";
-  data.info.gyro = p.gyro;
-  data.info.trackers = p.trackers;
-  data.gyro = d.gyro;
-  data.exposures = d.exposures;
+  io::Dataset data = dataset_of(cfg, d);
   // One exposure 2 s before the first gyro sample and one 2 s after the last: the same stars as
   // their neighbours, so only their times are wrong.
   StarExposure before = data.exposures.front();
@@ -86,14 +79,7 @@ TEST(PipelineEdges, AConstantBiasDatasetGetsTheBatchsConstantBiasModel) {
   cfg.duration = 600.0;
   cfg.rrw = 0.0;
   const SimData d = simulate(cfg, 21u);
-  io::Dataset data;
-  const MekfParameters p = params_for(cfg, 1e-4);
-  data.info.epoch = "2026-03-20T00:00:00Z";
-  data.info.reference_frame = "ICRF";
-  data.info.gyro = p.gyro;
-  data.info.trackers = p.trackers;
-  data.gyro = d.gyro;
-  data.exposures = d.exposures;
+  io::Dataset data = dataset_of(cfg, d);
   ASSERT_EQ(data.info.gyro.rrw, 0.0);
 
   app::EstimateOptions o;
