@@ -57,6 +57,10 @@ struct StarTracker {
   /// Prior σ of δ_S and of the latency for in-flight calibration, centred on δ_S = 0 and on
   /// `latency` (dataset.json star_trackers[].sigma_alignment, sigma_latency; defaults 0.1°, 0.1 s).
   TrackerCalibrationPrior calibration_prior = {};
+  /// Default 1σ per sensor axis [rad] of this tracker's attitude solutions (TrackerAttitude) whose
+  /// rows give none (dataset.json star_trackers[].attitude_sigma: [σx, σy, σz], z the boresight).
+  /// Zero when not declared; every component > 0 when declared.
+  Eigen::Vector3d attitude_sigma = Eigen::Vector3d::Zero();
 };
 
 /// One identified star in one exposure: the measured line of sight and the catalog direction.
@@ -73,6 +77,19 @@ struct StarExposure {
   double t = 0.0;                   ///< [s] since the dataset epoch
   std::size_t tracker = 0;          ///< index into the list of StarTracker
   std::vector<StarObservation> stars;
+};
+
+/// One attitude solution of a star tracker that solves its own attitude (the dataset's
+/// tracker_attitudes.csv, a tracker in "attitude" output mode, or an AEM used as a measurement).
+/// Model: q_I_S = q_true_I_S ⊗ Exp(v_S), v_S ~ N(0, cov_S): the noise is a rotation vector in the
+/// sensor frame S, full angle [rad]; z_S is the boresight, so the roll about it is typically the
+/// largest σ. The sign of q_I_S carries no information (q ≡ −q). In B this is
+/// q_I_B,meas = q_I_S ⊗ q_B_S* = q_true_I_B ⊗ Exp(R_B_S v_S).
+struct TrackerAttitude {
+  double t = 0.0;                                         ///< [s] since the dataset epoch
+  std::size_t tracker = 0;                                ///< index into the list of StarTracker
+  Quaternion q_I_S = Quaternion::identity();              ///< measured attitude of S in I (unit)
+  Eigen::Matrix3d cov_S = Eigen::Matrix3d::Identity();    ///< covariance of v_S [rad²], SPD
 };
 
 /// A reference attitude sample (simulated truth or an external definitive attitude).

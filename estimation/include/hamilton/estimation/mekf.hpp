@@ -77,16 +77,6 @@ class MekfError : public std::invalid_argument {
   using std::invalid_argument::invalid_argument;
 };
 
-/// A quaternion output of a star tracker (a tracker that solves its own attitude).
-/// Model: q_I_S = q_true_I_S ⊗ Exp(v_S), v_S ~ N(0, cov_S): the noise is a body-frame (S)
-/// rotation vector, full angle. In B this is q_I_B,meas = q_I_S ⊗ q_B_S* = q_true_I_B ⊗ Exp(R_B_S v_S).
-struct TrackerAttitude {
-  double t = 0.0;                                         ///< [s]
-  std::size_t tracker = 0;                                ///< index into MekfParameters::trackers
-  Quaternion q_I_S = Quaternion::identity();              ///< measured attitude of S in I (unit)
-  Eigen::Matrix3d cov_S = Eigen::Matrix3d::Identity();    ///< covariance of v_S [rad²], SPD
-};
-
 /// Filter parameters. Units are SI; defaults are stated with each field.
 struct MekfParameters {
   /// Gyro mounting and noise (arw [rad/s^½], rrw [rad/s^{3/2}], optional bias prior [rad/s]).
