@@ -150,7 +150,7 @@ fs::path dataset(double seconds) {
     s.omega_G = omega_B + bias_B + info.gyro.arw / std::sqrt(dt) * Eigen::Vector3d(n01(gen), n01(gen), n01(gen));
     gyro.write(s);
   }
-  io::StarWriter stars(dir / info.stars_file, info.trackers, {});
+  io::StarWriter stars(dir / *info.stars_file, info.trackers, {});
   for (double t = 0.0; t <= seconds; t += kStarPeriod) {
     StarExposure e;
     e.t = t;

@@ -144,7 +144,7 @@ void add_dataset_inputs(std::vector<io::RunPath>& inputs, const std::filesystem:
   try {
     const io::DatasetInfo info = io::read_dataset_info(dir);
     inputs.push_back({"the gyro file" + of, dir / info.gyro_file});
-    inputs.push_back({"the stars file" + of, dir / info.stars_file});
+    if (info.stars_file) inputs.push_back({"the stars file" + of, dir / *info.stars_file});
     if (info.truth_file) inputs.push_back({"the truth file" + of, dir / *info.truth_file});
   } catch (const InputError&) {
   }

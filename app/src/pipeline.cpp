@@ -519,7 +519,12 @@ FilterInputs inputs_from_files(const std::filesystem::path& dir, const io::Datas
     auto reader = std::make_shared<io::GyroReader>(path);
     return [reader](GyroSample& g) { return reader->next(g); };
   };
-  in.open_exposures = [path = dir / info.stars_file, &info]() -> FilterInputs::ExposureSource {
+  if (!info.stars_file) {
+    // A dataset of tracker attitudes only: no star exposures.
+    in.open_exposures = []() -> FilterInputs::ExposureSource { return [](StarExposure&) { return false; }; };
+    return in;
+  }
+  in.open_exposures = [path = dir / *info.stars_file, &info]() -> FilterInputs::ExposureSource {
     auto reader = std::make_shared<io::StarReader>(path, info.trackers);
     return [reader](StarExposure& e) { return reader->next(e); };
   };

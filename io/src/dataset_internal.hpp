@@ -63,6 +63,20 @@ inline std::optional<double> next_increasing_t(csv::Reader& r, std::size_t rows,
   return t;
 }
 
+// The covariance of a tracker attitude with per-axis σ: diag(σ²). The reader (from the σ columns
+// or the tracker's default) and the writers (comparing with the default) compute it in this one
+// way, so that a default is recognized bit for bit.
+inline Eigen::Matrix3d attitude_covariance(const Eigen::Vector3d& sigma) {
+  Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+  for (Eigen::Index i = 0; i < 3; ++i) cov(i, i) = sigma[i] * sigma[i];
+  return cov;
+}
+
+// Whether every component of a per-axis σ is in the star σ range (a declared attitude_sigma).
+inline bool attitude_sigma_valid(const Eigen::Vector3d& sigma) {
+  return (sigma.array() >= kMinStarSigma).all() && (sigma.array() <= kMaxStarSigma).all();
+}
+
 // ---- writer checks -------------------------------------------------------------------------------
 
 [[noreturn]] inline void bad_data(const std::string& writer, std::size_t index, const std::string& message) {

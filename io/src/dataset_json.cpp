@@ -2,6 +2,7 @@
 // (load_dataset, write_dataset).
 #include <hamilton/io/dataset.hpp>
 
+#include "dataset_internal.hpp"
 #include "json_checker.hpp"
 #include <hamilton/io/file_checks.hpp>
 #include <hamilton/internal/text.hpp>
@@ -116,14 +117,32 @@ DatasetInfo check_document(const json& root, const Checker& c) {
       tracker.calibration_prior.sigma_latency =
           c.number_in_range(*n, kMinSigmaLatency, kMaxSigmaLatency, "s", false, "1 ns to 10 s");
     }
+    if (const auto n = c.find(t, "attitude_sigma")) {
+      tracker.attitude_sigma = c.vector3_in_range(*n, kMinStarSigma, kMaxStarSigma, "rad",
+                                                  "1 sigma per sensor axis, z the boresight; 20 microarcseconds to 5.7 deg");
+    }
     info.trackers.push_back(std::move(tracker));
   }
 
-  const Node stars = c.get(doc, "stars");
-  c.object(stars);
-  const Node stars_file = c.get(stars, "file");
-  info.stars_file = c.file_name(stars_file);
-  files.emplace_back(info.stars_file, stars_file);
+  // Star observations, tracker attitudes or both: a dataset needs some attitude information.
+  const std::optional<Node> stars = c.find(doc, "stars");
+  const std::optional<Node> attitudes = c.find(doc, "attitudes");
+  if (!stars && !attitudes) {
+    c.fail(doc, "missing key 'stars' or 'attitudes' (a dataset needs star observations, tracker attitudes, or both)");
+  }
+  info.stars_file.reset();
+  if (stars) {
+    c.object(*stars);
+    const Node stars_file = c.get(*stars, "file");
+    info.stars_file = c.file_name(stars_file);
+    files.emplace_back(*info.stars_file, stars_file);
+  }
+  if (attitudes) {
+    c.object(*attitudes);
+    const Node attitudes_file = c.get(*attitudes, "file");
+    info.attitudes_file = c.file_name(attitudes_file);
+    files.emplace_back(*info.attitudes_file, attitudes_file);
+  }
 
   if (const auto truth = c.find(doc, "truth")) {
     c.object(*truth);
@@ -153,17 +172,17 @@ bool is_known_member(std::string_view object, const std::string& key) {
     return std::find(keys.begin(), keys.end(), key) != keys.end();
   };
   if (object.empty()) {
-    return one_of({"format", "name", "epoch", "reference_frame", "gyro", "star_trackers", "stars", "truth"});
+    return one_of({"format", "name", "epoch", "reference_frame", "gyro", "star_trackers", "stars", "attitudes", "truth"});
   }
   if (object == "/gyro") {
     return one_of({"file", "q_body_sensor", "arw", "rrw", "bias_sigma", "scale_factor", "misalignment",
                    "sigma_scale_factor", "sigma_misalignment"});
   }
-  if (object == "/stars" || object == "/truth") return key == "file";
+  if (object == "/stars" || object == "/attitudes" || object == "/truth") return key == "file";
   constexpr std::string_view kTrackers = "/star_trackers/";
   if (object.starts_with(kTrackers) && object.size() > kTrackers.size() &&
       object.find_first_not_of("0123456789", kTrackers.size()) == std::string_view::npos) {
-    return one_of({"id", "q_body_sensor", "sigma", "latency", "sigma_alignment", "sigma_latency"});
+    return one_of({"id", "q_body_sensor", "sigma", "latency", "sigma_alignment", "sigma_latency", "attitude_sigma"});
   }
   return false;
 }
@@ -226,7 +245,8 @@ DatasetInfo read_dataset_info(const std::filesystem::path& dir) {
     }
   };
   check_exists(doc.info.gyro_file, "/gyro/file", "gyro.file");
-  check_exists(doc.info.stars_file, "/stars/file", "stars.file");
+  if (doc.info.stars_file) check_exists(*doc.info.stars_file, "/stars/file", "stars.file");
+  if (doc.info.attitudes_file) check_exists(*doc.info.attitudes_file, "/attitudes/file", "attitudes.file");
   if (doc.info.truth_file) check_exists(*doc.info.truth_file, "/truth/file", "truth.file");
   return std::move(doc.info);
 }
@@ -277,10 +297,13 @@ std::string format_dataset_info(const DatasetInfo& info) {
                                                                         internal::quote(t.id)));
     }
     if (tp.sigma_latency != TrackerCalibrationPrior{}.sigma_latency) o["sigma_latency"] = tp.sigma_latency;
+    // Only when declared, so that a dataset without attitudes is written as before the key existed.
+    if (!(t.attitude_sigma.array() == 0.0).all()) o["attitude_sigma"] = vec3(t.attitude_sigma);
     trackers.push_back(std::move(o));
   }
   doc["star_trackers"] = std::move(trackers);
-  doc["stars"] = ojson{{"file", info.stars_file}};
+  if (info.stars_file) doc["stars"] = ojson{{"file", *info.stars_file}};
+  if (info.attitudes_file) doc["attitudes"] = ojson{{"file", *info.attitudes_file}};
   if (info.truth_file) doc["truth"] = ojson{{"file", *info.truth_file}};
   std::string text;
   try {
@@ -318,10 +341,15 @@ Dataset load_dataset(const std::filesystem::path& dir, TruthLoading truth) {
     GyroSample s;
     while (r.next(s)) d.gyro.push_back(s);
   }
-  {
-    StarReader r(dir / d.info.stars_file, d.info.trackers);
+  if (d.info.stars_file) {
+    StarReader r(dir / *d.info.stars_file, d.info.trackers);
     StarExposure e;
     while (r.next(e)) d.exposures.push_back(e);
+  }
+  if (d.info.attitudes_file) {
+    TrackerAttitudeReader r(dir / *d.info.attitudes_file, d.info.trackers);
+    TrackerAttitude a;
+    while (r.next(a)) d.attitudes.push_back(a);
   }
   if (d.info.truth_file && truth == TruthLoading::load) {
     TruthReader r(dir / *d.info.truth_file);
@@ -333,13 +361,22 @@ Dataset load_dataset(const std::filesystem::path& dir, TruthLoading truth) {
 
 void stage_dataset(OutputSet& outputs, const std::filesystem::path& dir, const DatasetInfo& info,
                    std::span<const GyroSample> gyro, std::span<const StarExposure> exposures,
-                   std::optional<std::span<const AttitudeSample>> truth) {
+                   std::span<const TrackerAttitude> attitudes, std::optional<std::span<const AttitudeSample>> truth) {
   if (info.truth_file.has_value() != truth.has_value()) {
     throw std::invalid_argument(info.truth_file ? "write_dataset: info names a truth file but no truth was given"
                                                 : "write_dataset: truth given but info has no truth_file");
   }
   if (gyro.empty()) throw std::invalid_argument("write_dataset: no gyro samples");
-  if (exposures.empty()) throw std::invalid_argument("write_dataset: no star exposures");
+  if (info.stars_file && exposures.empty()) throw std::invalid_argument("write_dataset: no star exposures");
+  if (!info.stars_file && !exposures.empty()) {
+    throw std::invalid_argument("write_dataset: star exposures given but info has no stars_file");
+  }
+  if (info.attitudes_file && attitudes.empty()) {
+    throw std::invalid_argument("write_dataset: info names an attitudes file but no tracker attitudes were given");
+  }
+  if (!info.attitudes_file && !attitudes.empty()) {
+    throw std::invalid_argument("write_dataset: tracker attitudes given but info has no attitudes_file");
+  }
   if (truth && truth->empty()) throw std::invalid_argument("write_dataset: no truth samples");
   const std::string json_text = format_dataset_info(info);
   std::filesystem::create_directories(dir);
@@ -351,6 +388,13 @@ void stage_dataset(OutputSet& outputs, const std::filesystem::path& dir, const D
       if (!s.star_id.empty()) columns.star_id = true;
     }
   }
+  TrackerAttitudeColumns attitude_columns;
+  for (const TrackerAttitude& a : attitudes) {
+    if (a.tracker < info.trackers.size() &&
+        a.cov_S != detail::attitude_covariance(info.trackers[a.tracker].attitude_sigma)) {
+      attitude_columns.sigma = true;
+    }
+  }
 
   // Every file goes to its temporary first; nothing is published until all are complete.
   {
@@ -358,10 +402,15 @@ void stage_dataset(OutputSet& outputs, const std::filesystem::path& dir, const D
     for (const GyroSample& s : gyro) gyro_writer.write(s);
     gyro_writer.stage(outputs);
   }
-  {
-    StarWriter star_writer(dir / info.stars_file, info.trackers, columns);
+  if (info.stars_file) {
+    StarWriter star_writer(dir / *info.stars_file, info.trackers, columns);
     for (const StarExposure& e : exposures) star_writer.write(e);
     star_writer.stage(outputs);
+  }
+  if (info.attitudes_file) {
+    TrackerAttitudeWriter attitude_writer(dir / *info.attitudes_file, info.trackers, attitude_columns);
+    for (const TrackerAttitude& a : attitudes) attitude_writer.write(a);
+    attitude_writer.stage(outputs);
   }
   if (truth) {
     const bool with_bias = !truth->empty() && truth->front().bias_B.has_value();
@@ -373,17 +422,29 @@ void stage_dataset(OutputSet& outputs, const std::filesystem::path& dir, const D
   outputs.stage(dir / "dataset.json").stream() << json_text;
 }
 
+void stage_dataset(OutputSet& outputs, const std::filesystem::path& dir, const DatasetInfo& info,
+                   std::span<const GyroSample> gyro, std::span<const StarExposure> exposures,
+                   std::optional<std::span<const AttitudeSample>> truth) {
+  stage_dataset(outputs, dir, info, gyro, exposures, std::span<const TrackerAttitude>(), truth);
+}
+
+void write_dataset(const std::filesystem::path& dir, const DatasetInfo& info, std::span<const GyroSample> gyro,
+                   std::span<const StarExposure> exposures, std::span<const TrackerAttitude> attitudes,
+                   std::optional<std::span<const AttitudeSample>> truth) {
+  OutputSet outputs;
+  stage_dataset(outputs, dir, info, gyro, exposures, attitudes, truth);
+  outputs.commit_all();
+}
+
 void write_dataset(const std::filesystem::path& dir, const DatasetInfo& info, std::span<const GyroSample> gyro,
                    std::span<const StarExposure> exposures, std::optional<std::span<const AttitudeSample>> truth) {
-  OutputSet outputs;
-  stage_dataset(outputs, dir, info, gyro, exposures, truth);
-  outputs.commit_all();
+  write_dataset(dir, info, gyro, exposures, std::span<const TrackerAttitude>(), truth);
 }
 
 void write_dataset(const std::filesystem::path& dir, const Dataset& d) {
   std::optional<std::span<const AttitudeSample>> truth;
   if (d.info.truth_file) truth = std::span<const AttitudeSample>(d.truth);
-  write_dataset(dir, d.info, d.gyro, d.exposures, truth);
+  write_dataset(dir, d.info, d.gyro, d.exposures, d.attitudes, truth);
 }
 
 }  // namespace hamilton::io

@@ -103,6 +103,15 @@ class Checker {
     for (std::size_t i = 0; i < 3; ++i) v[static_cast<Eigen::Index>(i)] = number_within(element(n, i), bound, unit, why);
     return v;
   }
+  // An array of exactly 3 numbers, each in [lo, hi] [unit] (see number_in_range).
+  Eigen::Vector3d vector3_in_range(const Node& n, double lo, double hi, const char* unit, const char* why) const {
+    array_of(n, 3, "3 numbers");
+    Eigen::Vector3d v;
+    for (std::size_t i = 0; i < 3; ++i) {
+      v[static_cast<Eigen::Index>(i)] = number_in_range(element(n, i), lo, hi, unit, false, why);
+    }
+    return v;
+  }
   // 3 rows of 3 numbers with a zero diagonal and off-diagonal elements in [−bound, bound]
   // (dimensionless): the misalignment part of the gyro's K.
   Eigen::Matrix3d misalignment(const Node& n, double bound, const char* why) const {

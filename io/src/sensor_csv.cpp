@@ -1,4 +1,5 @@
-// The sensor CSVs: gyro.csv, stars.csv and truth.csv (their streaming readers and writers).
+// The sensor CSVs: gyro.csv, stars.csv, tracker_attitudes.csv and truth.csv (their streaming
+// readers and writers).
 #include <hamilton/io/dataset.hpp>
 #include <hamilton/internal/text.hpp>
 #include <hamilton/core/input_error.hpp>
@@ -9,6 +10,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <iterator>
+#include <map>
 #include <stdexcept>
 #include <utility>
 
@@ -42,18 +45,38 @@ void check_unit_vector(const std::string& writer, std::size_t index, const Eigen
   }
 }
 
-std::vector<StarTracker> checked_trackers(std::span<const StarTracker> trackers) {
+std::vector<StarTracker> checked_trackers(std::span<const StarTracker> trackers, const char* writer) {
   for (std::size_t i = 0; i < trackers.size(); ++i) {
     if (const auto p = csv::text_field_problem(trackers[i].id)) {
-      throw std::invalid_argument(fmt::format("StarWriter: tracker {} id {}: {}", i, internal::quote(trackers[i].id), *p));
+      throw std::invalid_argument(fmt::format("{}: tracker {} id {}: {}", writer, i, internal::quote(trackers[i].id), *p));
     }
     for (std::size_t j = 0; j < i; ++j) {
       if (trackers[j].id == trackers[i].id) {
-        throw std::invalid_argument(fmt::format("StarWriter: duplicate tracker id {}", internal::quote(trackers[i].id)));
+        throw std::invalid_argument(fmt::format("{}: duplicate tracker id {}", writer, internal::quote(trackers[i].id)));
       }
     }
   }
   return {trackers.begin(), trackers.end()};
+}
+
+// The index of the tracker whose id is in column `col` of the current row; an unknown id is an
+// error listing (some of) the known ones.
+std::size_t tracker_of_row(const csv::Reader& r, std::size_t col,
+                           const std::map<std::string, std::size_t, std::less<>>& index) {
+  const std::string_view id = r.text(col);
+  const auto it = index.find(id);
+  if (it != index.end()) return it->second;
+  std::string known;
+  std::size_t n = 0;
+  for (const auto& [name, i] : index) {
+    if (n++ == 8) {
+      known += ", ...";
+      break;
+    }
+    if (!known.empty()) known += ", ";
+    known += name;
+  }
+  r.fail(col, fmt::format("unknown tracker id {} (dataset.json defines: {})", internal::quote(id), known));
 }
 
 }  // namespace
@@ -144,20 +167,7 @@ void StarReader::parse_row() {
     csv_.fail(0, fmt::format("time not increasing: t = {} after t = {} on line {} (t must be non-decreasing)", t,
                              pending_t_, pending_line_));
   }
-  const std::string_view id = csv_.text(1);
-  const auto it = tracker_index_.find(id);
-  if (it == tracker_index_.end()) {
-    std::string known;
-    std::size_t n = 0;
-    for (const auto& [name, index] : tracker_index_) {
-      if (n++ == 8) {
-        known += ", ...";
-        break;
-      }
-      known += (known.empty() ? "" : ", ") + name;
-    }
-    csv_.fail(1, fmt::format("unknown tracker id {} (dataset.json defines: {})", internal::quote(id), known));
-  }
+  const std::size_t tracker = tracker_of_row(csv_, 1, tracker_index_);
   pending_star_.b_S = read_unit_vector(csv_, 2, "b");
   pending_star_.r_I = read_unit_vector(csv_, 5, "r");
   if (sigma_col_) {
@@ -167,7 +177,7 @@ void StarReader::parse_row() {
     }
     pending_star_.sigma = sigma;
   } else {
-    pending_star_.sigma = tracker_sigma_[it->second];
+    pending_star_.sigma = tracker_sigma_[tracker];
   }
   if (star_id_col_) {
     pending_star_.star_id.assign(csv_.text(*star_id_col_));
@@ -175,7 +185,7 @@ void StarReader::parse_row() {
     pending_star_.star_id.clear();
   }
   pending_t_ = t;
-  pending_tracker_ = it->second;
+  pending_tracker_ = tracker;
   pending_line_ = csv_.line();
   ++rows_;
 }
@@ -231,7 +241,7 @@ bool StarReader::next(StarExposure& out) {
 }
 
 StarWriter::StarWriter(const std::filesystem::path& file, std::span<const StarTracker> trackers, StarColumns columns)
-    : file_(file), trackers_(checked_trackers(trackers)), columns_(columns) {
+    : file_(file), trackers_(checked_trackers(trackers, "StarWriter")), columns_(columns) {
   std::vector<std::string> header = {"t", "tracker", "bx", "by", "bz", "rx", "ry", "rz"};
   if (columns_.sigma) header.emplace_back("sigma");
   if (columns_.star_id) header.emplace_back("star_id");
@@ -284,6 +294,160 @@ void StarWriter::commit() {
 
 void StarWriter::stage(OutputSet& outputs) {
   if (rows_ == 0) throw std::invalid_argument("StarWriter: no exposures (a stars file needs at least one row)");
+  outputs.add(std::move(file_));
+}
+
+// =============================================================================================
+// tracker_attitudes.csv
+// =============================================================================================
+
+namespace {
+const char* const kAttitudeSigmaColumns[3] = {"sigma_x", "sigma_y", "sigma_z"};
+}  // namespace
+
+TrackerAttitudeReader::TrackerAttitudeReader(const std::filesystem::path& file, std::span<const StarTracker> trackers)
+    : csv_(csv::Reader::open(file)) {
+  init(trackers);
+}
+TrackerAttitudeReader::TrackerAttitudeReader(std::istream& in, std::string file_name,
+                                             std::span<const StarTracker> trackers)
+    : csv_(in, std::move(file_name)) {
+  init(trackers);
+}
+
+void TrackerAttitudeReader::init(std::span<const StarTracker> trackers) {
+  trackers_.assign(trackers.begin(), trackers.end());
+  for (std::size_t i = 0; i < trackers_.size(); ++i) tracker_index_.emplace(trackers_[i].id, i);
+  csv_.read_header({.required = {"t", "tracker", "qx", "qy", "qz", "qw"}, .optional = {"sigma_x", "sigma_y", "sigma_z"}});
+  int present = 0;
+  for (int i = 0; i < 3; ++i) {
+    sigma_col_[i] = csv_.column(kAttitudeSigmaColumns[i]);
+    present += sigma_col_[i] ? 1 : 0;
+  }
+  if (present != 0 && present != 3) {
+    csv_.fail("the sigma columns sigma_x,sigma_y,sigma_z must be given all together or not at all");
+  }
+}
+
+bool TrackerAttitudeReader::next(TrackerAttitude& out) {
+  if (!csv_.next()) {
+    if (rows_ == 0) no_data_rows(csv_);
+    return false;
+  }
+  // Time: non-decreasing, and at most one attitude per tracker and t (the rule of stars.csv's
+  // exposures; two solutions of one tracker at one instant are a duplicated row).
+  const double t = csv_.number(0);
+  if (rows_ > 0 && t < last_t_) {
+    csv_.fail(0, fmt::format("time not increasing: t = {} after t = {} on line {} (t must be non-decreasing)", t,
+                             last_t_, last_line_));
+  }
+  const std::size_t tracker = tracker_of_row(csv_, 1, tracker_index_);
+  if (rows_ == 0 || t != last_t_) {
+    trackers_at_t_.clear();
+    tracker_line_at_t_.clear();
+  }
+  for (std::size_t k = 0; k < trackers_at_t_.size(); ++k) {
+    if (trackers_at_t_[k] == tracker) {
+      csv_.fail(1, fmt::format("tracker {} already has an attitude at t = {} (line {})", internal::quote(csv_.field(1)),
+                               t, tracker_line_at_t_[k]));
+    }
+  }
+  const Quaternion q = read_quaternion(csv_, 2);
+  Eigen::Vector3d sigma;
+  if (sigma_col_[0]) {
+    for (int i = 0; i < 3; ++i) {
+      const std::size_t col = *sigma_col_[i];
+      const double s = csv_.number(col);
+      if (!(s >= kMinStarSigma && s <= kMaxStarSigma)) {
+        csv_.fail(col, fmt::format("sigma must be in [{:g}, {:g}] rad, found {}", kMinStarSigma, kMaxStarSigma, s));
+      }
+      sigma[i] = s;
+    }
+  } else {
+    sigma = trackers_[tracker].attitude_sigma;
+    if (!attitude_sigma_valid(sigma)) {
+      const std::string key = fmt::format("star_trackers[{}].attitude_sigma", tracker);
+      if ((sigma.array() == 0.0).all()) {
+        csv_.fail(1, fmt::format("tracker {} declares no {} in dataset.json, and the file has no sigma_x,sigma_y,sigma_z "
+                                 "columns: the attitude's sigma is unknown",
+                                 internal::quote(csv_.field(1)), key));
+      }
+      csv_.fail(1, fmt::format("tracker {}: {} [{}, {}, {}] is not a valid default sigma (each must be in [{:g}, {:g}] rad)",
+                               internal::quote(csv_.field(1)), key, sigma.x(), sigma.y(), sigma.z(), kMinStarSigma,
+                               kMaxStarSigma));
+    }
+  }
+  out.t = t;
+  out.tracker = tracker;
+  out.q_I_S = q;
+  out.cov_S = attitude_covariance(sigma);
+  trackers_at_t_.push_back(tracker);
+  tracker_line_at_t_.push_back(csv_.line());
+  last_t_ = t;
+  last_line_ = csv_.line();
+  ++rows_;
+  return true;
+}
+
+TrackerAttitudeWriter::TrackerAttitudeWriter(const std::filesystem::path& file, std::span<const StarTracker> trackers,
+                                             TrackerAttitudeColumns columns)
+    : file_(file), trackers_(checked_trackers(trackers, "TrackerAttitudeWriter")), columns_(columns) {
+  std::vector<std::string> header = {"t", "tracker", "qx", "qy", "qz", "qw"};
+  if (columns_.sigma) header.insert(header.end(), std::begin(kAttitudeSigmaColumns), std::end(kAttitudeSigmaColumns));
+  write_header(file_, buf_, header);
+}
+
+void TrackerAttitudeWriter::write(const TrackerAttitude& a) {
+  const std::string w = "TrackerAttitudeWriter";
+  check_time(w, rows_, a.t, last_t_, /*strictly=*/false);
+  if (a.tracker >= trackers_.size()) bad_data(w, rows_, fmt::format("tracker index {} out of range", a.tracker));
+  const StarTracker& tracker = trackers_[a.tracker];
+  if (rows_ == 0 || a.t != last_t_) trackers_at_t_.clear();
+  if (std::find(trackers_at_t_.begin(), trackers_at_t_.end(), a.tracker) != trackers_at_t_.end()) {
+    bad_data(w, rows_, fmt::format("tracker {} already has an attitude at t = {}", internal::quote(tracker.id), a.t));
+  }
+  check_quaternion(w, rows_, a.q_I_S);
+  const Eigen::Matrix3d& c = a.cov_S;
+  if (!(c(0, 1) == 0.0 && c(0, 2) == 0.0 && c(1, 0) == 0.0 && c(1, 2) == 0.0 && c(2, 0) == 0.0 && c(2, 1) == 0.0)) {
+    bad_data(w, rows_, "cov_S is not diagonal (the file holds one sigma per sensor axis)");
+  }
+  Eigen::Vector3d sigma;
+  for (Eigen::Index i = 0; i < 3; ++i) sigma[i] = std::sqrt(c(i, i));  // NaN for a negative or NaN variance
+  if (!attitude_sigma_valid(sigma)) {
+    bad_data(w, rows_, fmt::format("sigma [{}, {}, {}] (the square root of cov_S's diagonal) is outside [{:g}, {:g}] rad",
+                                   sigma.x(), sigma.y(), sigma.z(), kMinStarSigma, kMaxStarSigma));
+  }
+  if (!columns_.sigma) {
+    if (!attitude_sigma_valid(tracker.attitude_sigma)) {
+      bad_data(w, rows_, fmt::format("tracker {} declares no attitude_sigma, but the file has no sigma columns",
+                                     internal::quote(tracker.id)));
+    }
+    if (c != attitude_covariance(tracker.attitude_sigma)) {
+      bad_data(w, rows_, "cov_S differs from the tracker's default diag(attitude_sigma^2) but the file has no sigma columns");
+    }
+  }
+  CsvRowWriter row(file_, buf_);
+  row.append(a.t);
+  row.append(std::string_view(tracker.id));
+  row.append(a.q_I_S);
+  if (columns_.sigma) row.append(sigma);
+  row.end_row();
+  trackers_at_t_.push_back(a.tracker);
+  last_t_ = a.t;
+  ++rows_;
+}
+
+void TrackerAttitudeWriter::commit() {
+  if (rows_ == 0) {
+    throw std::invalid_argument("TrackerAttitudeWriter: no attitudes (a tracker attitudes file needs at least one row)");
+  }
+  file_.commit();
+}
+
+void TrackerAttitudeWriter::stage(OutputSet& outputs) {
+  if (rows_ == 0) {
+    throw std::invalid_argument("TrackerAttitudeWriter: no attitudes (a tracker attitudes file needs at least one row)");
+  }
   outputs.add(std::move(file_));
 }
 

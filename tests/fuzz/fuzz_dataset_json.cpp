@@ -29,7 +29,8 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   const hamilton::io::DatasetInfo back = hamilton::io::parse_dataset_info(hamilton::io::format_dataset_info(info));
   bool same = back.name == info.name && back.epoch == info.epoch && back.reference_frame == info.reference_frame &&
               back.gyro_file == info.gyro_file && back.stars_file == info.stars_file &&
-              back.truth_file == info.truth_file && same_quaternion(back.gyro.q_B_G, info.gyro.q_B_G) &&
+              back.attitudes_file == info.attitudes_file && back.truth_file == info.truth_file &&
+              same_quaternion(back.gyro.q_B_G, info.gyro.q_B_G) &&
               same_bits(back.gyro.arw, info.gyro.arw) && same_bits(back.gyro.rrw, info.gyro.rrw) &&
               back.gyro.bias_sigma.has_value() == info.gyro.bias_sigma.has_value() &&
               (!info.gyro.bias_sigma || same_bits(*back.gyro.bias_sigma, *info.gyro.bias_sigma)) &&
@@ -37,6 +38,9 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   for (std::size_t i = 0; same && i < info.trackers.size(); ++i) {
     same = back.trackers[i].id == info.trackers[i].id && same_quaternion(back.trackers[i].q_B_S, info.trackers[i].q_B_S) &&
            same_bits(back.trackers[i].sigma, info.trackers[i].sigma);
+    for (int c = 0; same && c < 3; ++c) {
+      same = same_bits(back.trackers[i].attitude_sigma[c], info.trackers[i].attitude_sigma[c]);
+    }
   }
   if (!same) __builtin_trap();
   return 0;

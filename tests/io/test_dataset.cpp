@@ -1574,5 +1574,465 @@ TEST(Streaming, LargeGyroFileOnDisk) {
   RecordProperty("seconds", std::to_string(seconds));
 }
 
+
+// =================================================================================================
+// tracker_attitudes.csv (issue 14) and datasets with tracker attitudes
+// =================================================================================================
+
+// two_trackers(), st1 declaring a default attitude σ (roll about the boresight the largest), st2 none.
+std::vector<StarTracker> attitude_trackers() {
+  std::vector<StarTracker> t = two_trackers();
+  t[0].attitude_sigma = Eigen::Vector3d(1e-5, 2e-5, 9e-5);
+  return t;
+}
+
+// diag(σ²), computed here independently of the library.
+Eigen::Matrix3d diag_sq(const Eigen::Vector3d& s) {
+  Eigen::Matrix3d c = Eigen::Matrix3d::Zero();
+  c(0, 0) = s.x() * s.x();
+  c(1, 1) = s.y() * s.y();
+  c(2, 2) = s.z() * s.z();
+  return c;
+}
+
+TrackerAttitude attitude(double t, std::size_t tracker, const Quaternion& q, const Eigen::Vector3d& sigma) {
+  TrackerAttitude a;
+  a.t = t;
+  a.tracker = tracker;
+  a.q_I_S = q;
+  a.cov_S = diag_sq(sigma);
+  return a;
+}
+
+std::vector<TrackerAttitude> read_attitudes(const std::string& text, const std::string& name = "tracker_attitudes.csv") {
+  const auto trackers = attitude_trackers();
+  std::istringstream in(text);
+  TrackerAttitudeReader r(in, name, trackers);
+  std::vector<TrackerAttitude> out;
+  TrackerAttitude a;
+  while (r.next(a)) out.push_back(a);
+  return out;
+}
+
+::testing::AssertionResult SameBits(const TrackerAttitude& a, const TrackerAttitude& b) {
+  if (bits(a.t) != bits(b.t)) return ::testing::AssertionFailure() << "t " << a.t << " vs " << b.t;
+  if (a.tracker != b.tracker) return ::testing::AssertionFailure() << "tracker " << a.tracker << " vs " << b.tracker;
+  for (int c = 0; c < 4; ++c) {
+    if (bits(a.q_I_S.xyzw()[c]) != bits(b.q_I_S.xyzw()[c])) return ::testing::AssertionFailure() << "q[" << c << "]";
+  }
+  for (int i = 0; i < 3; ++i) {
+    for (int j = 0; j < 3; ++j) {
+      if (bits(a.cov_S(i, j)) != bits(b.cov_S(i, j))) return ::testing::AssertionFailure() << "cov(" << i << j << ")";
+    }
+  }
+  return ::testing::AssertionSuccess();
+}
+
+TEST(TrackerAttitudes, ReadsRowsDefaultsSigmaAndKeepsTheSignOfQ) {
+  const double h = std::sqrt(0.5);
+  const std::string text =
+      "t,tracker,qx,qy,qz,qw\n"
+      "1,st1,0,0,0,1\n"
+      "1.5,st1,0,0,-0.7071067811865476,-0.7071067811865476\n"
+      "1.5,st1x,0,0,0,1\n";
+  // Rows 2 and 3 only (row 4 has an unknown tracker): −q is accepted and returned as written.
+  const auto trackers = attitude_trackers();
+  std::istringstream in(text);
+  TrackerAttitudeReader r(in, "tracker_attitudes.csv", trackers);
+  EXPECT_FALSE(r.has_sigma());
+  TrackerAttitude a;
+  ASSERT_TRUE(r.next(a));
+  EXPECT_EQ(r.line(), 2u);
+  EXPECT_EQ(a.t, 1.0);
+  EXPECT_EQ(a.tracker, 0u);
+  EXPECT_EQ(a.q_I_S.xyzw(), Eigen::Vector4d(0, 0, 0, 1));
+  EXPECT_EQ(a.cov_S, diag_sq(trackers[0].attitude_sigma));  // the tracker's default, diag(σ²)
+  ASSERT_TRUE(r.next(a));
+  EXPECT_EQ(r.line(), 3u);
+  EXPECT_EQ(a.q_I_S.xyzw(), Eigen::Vector4d(0, 0, -0.7071067811865476, -0.7071067811865476));
+  EXPECT_LT(a.q_I_S.w(), 0.0);
+  EXPECT_NEAR(a.q_I_S.z(), -h, 1e-16);
+  EXPECT_TRUE(FailsWith([&] { r.next(a); }, "tracker_attitudes.csv:4: ", "unknown tracker id \"st1x\""));
+
+  // σ columns in any order override the default; st2 (no default) is fine with them.
+  const auto b = read_attitudes(
+      "t,tracker,qx,qy,qz,qw,sigma_z,sigma_x,sigma_y\n"
+      "0,st2,0,0,0,1,3e-4,1e-6,2e-6\n"
+      "0,st1,0,0,0,-1,0.1,1e-10,5e-5\n");
+  ASSERT_EQ(b.size(), 2u);
+  EXPECT_EQ(b[0].tracker, 1u);
+  EXPECT_EQ(b[0].cov_S, diag_sq(Eigen::Vector3d(1e-6, 2e-6, 3e-4)));
+  EXPECT_EQ(b[1].cov_S, diag_sq(Eigen::Vector3d(1e-10, 5e-5, 0.1)));  // both ends of the range
+  EXPECT_EQ(b[1].q_I_S.w(), -1.0);
+  // Two trackers at one time, in either order.
+  EXPECT_EQ(read_attitudes("t,tracker,qx,qy,qz,qw,sigma_x,sigma_y,sigma_z\n"
+                           "2,st1,0,0,0,1,1e-5,1e-5,1e-5\n2,st2,0,0,0,1,1e-5,1e-5,1e-5\n"
+                           "3,st2,0,0,0,1,1e-5,1e-5,1e-5\n3,st1,0,0,0,1,1e-5,1e-5,1e-5\n")
+                .size(),
+            4u);
+}
+
+TEST(TrackerAttitudes, BadInput) {
+  const std::string f = "tracker_attitudes.csv:";
+  const std::string h = "t,tracker,qx,qy,qz,qw\n";
+  const std::string hs = "t,tracker,qx,qy,qz,qw,sigma_x,sigma_y,sigma_z\n";
+  const std::string ok = ",st1,0,0,0,1\n";
+  // Norm tolerance 1e-6, either side.
+  EXPECT_NO_THROW(read_attitudes(h + "0,st1,0,0,0,1.0000009\n"));
+  EXPECT_NO_THROW(read_attitudes(h + "0,st1,0,0,0,-0.9999991\n"));
+  EXPECT_TRUE(FailsWith([&] { read_attitudes(h + "0" + ok + "1,st1,0,0,0,1.0000011\n"); }, f + "3: ",
+                        "columns qx,qy,qz,qw: quaternion norm 1.000001"));
+  EXPECT_TRUE(FailsWith([&] { read_attitudes(h + "0,st1,0.5,0.5,0.5,0.4\n"); }, f + "2: ", "quaternion norm 0.95393"));
+  EXPECT_TRUE(FailsWith([&] { read_attitudes(h + "0,st1,0,-0,0,0\n"); }, f + "2: ", "zero quaternion"));
+  // σ: > 0, in the star σ range, every column checked.
+  EXPECT_TRUE(FailsWith([&] { read_attitudes(hs + "0,st1,0,0,0,1,1e-5,0,1e-5\n"); }, f + "2: ",
+                        "column 'sigma_y': sigma must be in [1e-10, 0.1] rad, found 0"));
+  EXPECT_TRUE(FailsWith([&] { read_attitudes(hs + "0,st1,0,0,0,1,-1e-5,1e-5,1e-5\n"); }, f + "2: ",
+                        "column 'sigma_x': sigma must be in [1e-10, 0.1] rad, found -1e-05"));
+  EXPECT_TRUE(FailsWith([&] { read_attitudes(hs + "0,st1,0,0,0,1,1e-5,1e-5,0.2\n"); }, f + "2: ",
+                        "column 'sigma_z': sigma must be in [1e-10, 0.1] rad, found 0.2"));
+  EXPECT_TRUE(FailsWith([&] { read_attitudes(hs + "0,st1,0,0,0,1,1e-5,1e-300,1e-5\n"); }, f + "2: ", "found 1e-300"));
+  EXPECT_TRUE(FailsWith([&] { read_attitudes(hs + "0,st1,0,0,0,1,1e-5,,1e-5\n"); }, f + "2: ",
+                        "column 'sigma_y': empty field"));
+  EXPECT_TRUE(FailsWith([&] { read_attitudes(hs + "0,st1,0,0,0,1,1e-5,nan,1e-5\n"); }, f + "2: ",
+                        "column 'sigma_y': NaN/Inf"));
+  // Tracker id declared; time non-decreasing; one attitude per tracker and time.
+  EXPECT_TRUE(FailsWith([&] { read_attitudes(h + "0" + ok + "0,st3,0,0,0,1\n"); }, f + "3: ",
+                        "column 'tracker': unknown tracker id \"st3\" (dataset.json defines: st1, st2)"));
+  EXPECT_TRUE(FailsWith([&] { read_attitudes(h + "1" + ok + "0.5" + ok); }, f + "3: ",
+                        "column 't': time not increasing: t = 0.5 after t = 1 on line 2 (t must be non-decreasing)"));
+  EXPECT_TRUE(FailsWith([&] { read_attitudes(hs + "1,st1,0,0,0,1,1e-5,1e-5,1e-5\n1,st2,0,0,0,1,1e-5,1e-5,1e-5\n"
+                                                  "1,st1,0,0,0,1,1e-5,1e-5,1e-5\n"); },
+                        f + "4: ", "column 'tracker': tracker \"st1\" already has an attitude at t = 1 (line 2)"));
+  // A row without σ takes its tracker's default; st2 declares none.
+  EXPECT_TRUE(FailsWith([&] { read_attitudes(h + "0" + ok + "1,st2,0,0,0,1\n"); }, f + "3: ",
+                        "column 'tracker': tracker \"st2\" declares no star_trackers[1].attitude_sigma in dataset.json"));
+  // Header and dialect.
+  EXPECT_TRUE(FailsWith([&] { read_attitudes(""); }, f + "1: ", "empty file"));
+  EXPECT_TRUE(FailsWith([&] { read_attitudes(h); }, f + "2: ", "no data rows"));
+  EXPECT_TRUE(FailsWith([&] { read_attitudes("t,tracker,qx,qy,qz,qw,sigma_x,sigma_z\n"); }, f + "1: ",
+                        "the sigma columns sigma_x,sigma_y,sigma_z must be given all together or not at all"));
+  EXPECT_TRUE(FailsWith([&] { read_attitudes("t,tracker,qx,qy,qz,qw,sigma\n"); }, f + "1: ", "unknown column 'sigma'"));
+  EXPECT_TRUE(FailsWith([&] { read_attitudes("t,tracker,qw,qx,qy,qz\n"); }, f + "1: ", "column 3 is 'qw', expected 'qx'"));
+  EXPECT_TRUE(FailsWith([&] { read_attitudes(h + "0,st1,0,0,0\n"); }, f + "2: ", "wrong column count"));
+  EXPECT_TRUE(FailsWith([&] { read_attitudes(h + "0" + ok + "1,st1,0,0,0,1"); }, f + "3: ", "truncated last line"));
+  TempDir dir;
+  const auto trackers = attitude_trackers();
+  EXPECT_TRUE(FailsWith([&] { TrackerAttitudeReader r(dir / "a.csv", trackers); }, (dir / "a.csv").string() + ": ",
+                        "file not found"));
+}
+
+TEST(TrackerAttitudes, RoundTripIsBitExact) {
+  TempDir dir;
+  Rng rng(14);
+  const auto trackers = attitude_trackers();
+  for (const bool with_sigma : {true, false}) {
+    std::vector<TrackerAttitude> rows;
+    double t = 0.0;
+    for (int k = 0; k < 500; ++k) {
+      // Without σ columns only st1 (the tracker with a default) and its default σ.
+      const std::size_t tracker = with_sigma ? static_cast<std::size_t>(k % 2) : 0;
+      if (!(with_sigma && k % 2 == 1)) t += rng.uniform(1e-3, 0.5);  // st2 shares st1's time
+      Quaternion q = rng.rotation();
+      if (k % 3 == 0) q = Quaternion::from_xyzw(-q.x(), -q.y(), -q.z(), -q.w());  // both signs, written as given
+      const Eigen::Vector3d sigma = with_sigma ? Eigen::Vector3d(rng.uniform(1e-7, 1e-3), rng.uniform(1e-7, 1e-3),
+                                                                 rng.uniform(1e-6, 1e-2))
+                                               : trackers[0].attitude_sigma;
+      rows.push_back(attitude(t, tracker, q, sigma));
+    }
+    const fs::path file = dir / (with_sigma ? "a_sigma.csv" : "a.csv");
+    {
+      TrackerAttitudeWriter w(file, trackers, {.sigma = with_sigma});
+      for (const auto& a : rows) w.write(a);
+      w.commit();
+    }
+    const std::string text = read_text(file);
+    EXPECT_EQ(text.substr(0, text.find('\n')), with_sigma ? "t,tracker,qx,qy,qz,qw,sigma_x,sigma_y,sigma_z"
+                                                          : "t,tracker,qx,qy,qz,qw");
+    TrackerAttitudeReader r(file, trackers);
+    EXPECT_EQ(r.has_sigma(), with_sigma);
+    TrackerAttitude a;
+    std::size_t n = 0;
+    while (r.next(a)) {
+      ASSERT_LT(n, rows.size());
+      ASSERT_TRUE(SameBits(a, rows[n])) << n;
+      EXPECT_EQ(r.line(), n + 2);
+      ++n;
+    }
+    EXPECT_EQ(n, rows.size());
+  }
+}
+
+TEST(TrackerAttitudes, WriterRefusesWhatTheReaderWouldReject) {
+  TempDir dir;
+  const auto trackers = attitude_trackers();
+  auto attempt = [&](TrackerAttitudeColumns cols, const TrackerAttitude& a) {
+    TrackerAttitudeWriter w(dir / "a.csv", trackers, cols);
+    w.write(a);
+  };
+  const TrackerAttitude ok = attitude(1.0, 0, Quaternion::identity(), trackers[0].attitude_sigma);
+  EXPECT_NO_THROW(attempt({}, ok));
+  EXPECT_NO_THROW(attempt({.sigma = true}, ok));
+  TrackerAttitude a = ok;
+  a.cov_S(2, 2) *= 2.0;  // not the default, and no σ columns
+  EXPECT_THROW(attempt({}, a), std::invalid_argument);
+  EXPECT_NO_THROW(attempt({.sigma = true}, a));
+  a = ok;
+  a.tracker = 1;  // st2 has no default
+  EXPECT_THROW(attempt({}, a), std::invalid_argument);
+  EXPECT_NO_THROW(attempt({.sigma = true}, a));
+  a = ok;
+  a.tracker = 2;
+  EXPECT_THROW(attempt({.sigma = true}, a), std::invalid_argument);
+  a = ok;
+  a.q_I_S = Quaternion::from_xyzw(0, 0, 0, 1.0000011);
+  EXPECT_THROW(attempt({.sigma = true}, a), std::invalid_argument);
+  a.q_I_S = Quaternion::from_xyzw(0, 0, 0, std::numeric_limits<double>::quiet_NaN());
+  EXPECT_THROW(attempt({.sigma = true}, a), std::invalid_argument);
+  a = ok;
+  a.cov_S(0, 1) = a.cov_S(1, 0) = 1e-12;  // the file holds a diagonal only
+  EXPECT_THROW(attempt({.sigma = true}, a), std::invalid_argument);
+  for (const double v : {0.0, -1e-10, 0.04, std::numeric_limits<double>::infinity(), 1e-300}) {
+    a = ok;
+    a.cov_S(1, 1) = v;  // σ 0, NaN, 0.2 rad, ∞, 1e-150
+    EXPECT_THROW(attempt({.sigma = true}, a), std::invalid_argument) << v;
+  }
+  a = ok;
+  a.t = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_THROW(attempt({.sigma = true}, a), std::invalid_argument);
+  {
+    TrackerAttitudeWriter w(dir / "a.csv", trackers, {.sigma = true});
+    w.write(ok);
+    TrackerAttitude other = ok;
+    other.tracker = 1;
+    EXPECT_NO_THROW(w.write(other));             // another tracker at the same t
+    EXPECT_THROW(w.write(ok), std::invalid_argument);  // same tracker, same t
+    other.t = 0.5;
+    EXPECT_THROW(w.write(other), std::invalid_argument);  // time going back
+  }
+  {
+    TrackerAttitudeWriter w(dir / "a.csv", trackers);
+    EXPECT_THROW(w.commit(), std::invalid_argument);  // no rows
+  }
+  std::vector<StarTracker> dup = trackers;
+  dup[1].id = "st1";
+  EXPECT_THROW((TrackerAttitudeWriter{dir / "a.csv", dup}), std::invalid_argument);
+  EXPECT_TRUE(list_dir(dir.path()).empty());  // nothing committed, nothing left behind
+}
+
+// A dataset.json with tracker attitudes and no stars, laid out so that line numbers are known.
+const char* const kAttitudesJson =
+    "{\n"                                                                            // 1
+    "  \"format\": \"hamilton-dataset/1\",\n"                                        // 2
+    "  \"name\": \"attitudes\",\n"                                                   // 3
+    "  \"epoch\": \"2026-03-20T00:00:00Z\",\n"                                       // 4
+    "  \"reference_frame\": \"ICRF\",\n"                                             // 5
+    "  \"gyro\": { \"file\": \"gyro.csv\", \"arw\": 3.1623e-7, \"rrw\": 3.1623e-10 },\n"  // 6
+    "  \"star_trackers\": [\n"                                                       // 7
+    "    { \"id\": \"st1\", \"q_body_sensor\": [0, 0, 0, 1], \"sigma\": 2.9e-5,\n"    // 8
+    "      \"attitude_sigma\": [1e-5, 1.5e-5, 8e-5] },\n"                            // 9
+    "    { \"id\": \"st2\", \"q_body_sensor\": [0, 0, 0, 1], \"sigma\": 2.9e-5 }\n"   // 10
+    "  ],\n"                                                                         // 11
+    "  \"attitudes\": { \"file\": \"tracker_attitudes.csv\" }\n"                     // 12
+    "}\n";                                                                           // 13
+
+TEST(DatasetJsonAttitudes, StarsAttitudesOrBoth) {
+  const DatasetInfo a = parse_dataset_info(kAttitudesJson);
+  EXPECT_FALSE(a.stars_file.has_value());
+  EXPECT_EQ(a.attitudes_file, std::optional<std::string>("tracker_attitudes.csv"));
+  EXPECT_EQ(a.trackers[0].attitude_sigma, Eigen::Vector3d(1e-5, 1.5e-5, 8e-5));
+  EXPECT_EQ(a.trackers[1].attitude_sigma, Eigen::Vector3d::Zero());  // not declared
+  const std::string attitudes_line = "  \"attitudes\": { \"file\": \"tracker_attitudes.csv\" }\n";
+  const DatasetInfo both = parse_dataset_info(
+      replaced(kAttitudesJson, attitudes_line, std::string("  \"stars\": { \"file\": \"stars.csv\" },\n").append(attitudes_line)));
+  EXPECT_EQ(both.stars_file, std::optional<std::string>("stars.csv"));
+  EXPECT_EQ(both.attitudes_file, a.attitudes_file);
+  // Stars only (the specification's example): as before, no attitudes.
+  const DatasetInfo stars = parse_dataset_info(kExampleJson);
+  EXPECT_EQ(stars.stars_file, std::optional<std::string>("stars.csv"));
+  EXPECT_FALSE(stars.attitudes_file.has_value());
+  EXPECT_EQ(stars.trackers[0].attitude_sigma, Eigen::Vector3d::Zero());
+  // Neither: an error at the document's "{".
+  auto fails = [](const std::string& text, const std::string& prefix, const std::string& needle) {
+    return FailsWith([&] { (void)parse_dataset_info(text); }, prefix, needle);
+  };
+  EXPECT_TRUE(fails(replaced(kAttitudesJson, std::string("  ],\n").append(attitudes_line), "  ]\n"), "dataset.json:1: ",
+                    "missing key 'stars' or 'attitudes'"));
+  EXPECT_TRUE(fails(replaced(kExampleJson, "  \"stars\": { \"file\": \"stars.csv\" },\n", ""), "dataset.json:1: ",
+                    "missing key 'stars' or 'attitudes' (a dataset needs star observations, tracker attitudes, or both)"));
+  // The attitudes key and attitude_sigma, each error at its line.
+  EXPECT_TRUE(fails(replaced(kAttitudesJson, "{ \"file\": \"tracker_attitudes.csv\" }", "{ }"), "dataset.json:12: ",
+                    "attitudes: missing key 'file'"));
+  EXPECT_TRUE(fails(replaced(kAttitudesJson, "{ \"file\": \"tracker_attitudes.csv\" }", "\"a.csv\""), "dataset.json:12: ",
+                    "attitudes: expected an object"));
+  EXPECT_TRUE(fails(replaced(kAttitudesJson, "\"tracker_attitudes.csv\"", "\"gyro.csv\""), "dataset.json:12: ",
+                    "attitudes.file: file \"gyro.csv\" is also used by gyro.file"));
+  EXPECT_TRUE(fails(replaced(kAttitudesJson, "\"tracker_attitudes.csv\"", "\"x/a.csv\""), "dataset.json:12: ",
+                    "not a plain file name"));
+  EXPECT_TRUE(fails(replaced(kAttitudesJson, "[1e-5, 1.5e-5, 8e-5]", "[1e-5, 0, 8e-5]"), "dataset.json:9: ",
+                    "star_trackers[0].attitude_sigma[1]: must be in [1e-10, 0.1] rad"));
+  EXPECT_TRUE(fails(replaced(kAttitudesJson, "[1e-5, 1.5e-5, 8e-5]", "[1e-5, 1.5e-5, 0.2]"), "dataset.json:9: ",
+                    "star_trackers[0].attitude_sigma[2]: must be in [1e-10, 0.1] rad"));
+  EXPECT_TRUE(fails(replaced(kAttitudesJson, "[1e-5, 1.5e-5, 8e-5]", "[1e-5, 1.5e-5]"), "dataset.json:9: ",
+                    "star_trackers[0].attitude_sigma: expected an array of 3 numbers, found 2 values"));
+  EXPECT_TRUE(fails(replaced(kAttitudesJson, "[1e-5, 1.5e-5, 8e-5]", "1e-5"), "dataset.json:9: ",
+                    "star_trackers[0].attitude_sigma: expected an array of 3 numbers, found a number"));
+}
+
+TEST(DatasetJsonAttitudes, FormatThenParseIsExact) {
+  // A dataset without attitudes is written without any of the new keys.
+  const std::string plain = format_dataset_info(example_info());
+  EXPECT_EQ(plain.find("attitude"), std::string::npos);
+  EXPECT_NE(plain.find("\"stars\""), std::string::npos);
+
+  DatasetInfo info = example_info();
+  info.stars_file.reset();
+  info.attitudes_file = "att.csv";
+  info.trackers[1].attitude_sigma = Eigen::Vector3d((0.1 + 0.2) * 1e-5, 1e-10, 0.1);  // 17 digits; the ends
+  const std::string text = format_dataset_info(info);
+  EXPECT_EQ(text.find("\"stars\""), std::string::npos);
+  EXPECT_EQ(occurrences(text, "\"attitude_sigma\""), 1u);  // st1 declares none
+  const DatasetInfo back = parse_dataset_info(text);
+  EXPECT_FALSE(back.stars_file.has_value());
+  EXPECT_EQ(back.attitudes_file, info.attitudes_file);
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_EQ(bits(back.trackers[1].attitude_sigma[i]), bits(info.trackers[1].attitude_sigma[i])) << i;
+    EXPECT_EQ(back.trackers[0].attitude_sigma[i], 0.0);
+  }
+  EXPECT_EQ(format_dataset_info(back), text);
+  // The writer refuses what the reader rejects.
+  DatasetInfo bad = info;
+  bad.attitudes_file.reset();  // neither stars nor attitudes
+  EXPECT_THROW((void)format_dataset_info(bad), std::invalid_argument);
+  bad = info;
+  bad.trackers[1].attitude_sigma.y() = 0.0;  // partly declared
+  EXPECT_THROW((void)format_dataset_info(bad), std::invalid_argument);
+  bad = info;
+  bad.attitudes_file = "gyro.csv";
+  EXPECT_THROW((void)format_dataset_info(bad), std::invalid_argument);
+}
+
+// random_dataset(seed) with tracker attitudes: st1 mostly at its default σ, st2 with its own.
+Dataset random_dataset_with_attitudes(unsigned seed, bool with_stars) {
+  Dataset d = random_dataset(seed);
+  Rng rng(seed + 100);
+  d.info.trackers[0].attitude_sigma = Eigen::Vector3d(1e-5, 1e-5, 6e-5);
+  d.info.attitudes_file = "tracker_attitudes.csv";
+  if (!with_stars) {
+    d.info.stars_file.reset();
+    d.exposures.clear();
+  }
+  for (int k = 0; k < 60; ++k) {
+    const std::size_t tracker = static_cast<std::size_t>(k % 2);
+    const Eigen::Vector3d sigma = tracker == 0 ? d.info.trackers[0].attitude_sigma
+                                               : Eigen::Vector3d(rng.uniform(1e-6, 1e-4), rng.uniform(1e-6, 1e-4),
+                                                                 rng.uniform(1e-5, 1e-3));
+    d.attitudes.push_back(attitude(0.5 * static_cast<double>(k / 2), tracker, rng.rotation(), sigma));
+  }
+  return d;
+}
+
+void expect_same_attitudes(const std::vector<TrackerAttitude>& a, const std::vector<TrackerAttitude>& b) {
+  ASSERT_EQ(a.size(), b.size());
+  for (std::size_t i = 0; i < a.size(); ++i) ASSERT_TRUE(SameBits(a[i], b[i])) << i;
+}
+
+TEST(WholeDatasetAttitudes, AttitudesOnlyAndBothWriteThenLoadExactly) {
+  TempDir dir;
+  for (const bool with_stars : {false, true}) {
+    const Dataset d = random_dataset_with_attitudes(21, with_stars);
+    const fs::path ds = dir.path() / (with_stars ? "both" : "attitudes");
+    write_dataset(ds, d);
+    std::vector<std::string> expected = {"dataset.json", "gyro.csv"};
+    if (with_stars) expected.push_back("stars.csv");
+    expected.insert(expected.end(), {"tracker_attitudes.csv", "truth.csv"});
+    EXPECT_EQ(list_dir(ds), expected);
+    // st2's σ differ from its (absent) default: the σ columns are written.
+    const std::string text = read_text(ds / "tracker_attitudes.csv");
+    EXPECT_EQ(text.substr(0, text.find('\n')), "t,tracker,qx,qy,qz,qw,sigma_x,sigma_y,sigma_z");
+    const Dataset back = load_dataset(ds);
+    EXPECT_EQ(back.info.stars_file, d.info.stars_file);
+    EXPECT_EQ(back.info.attitudes_file, d.info.attitudes_file);
+    EXPECT_EQ(back.exposures.size(), d.exposures.size());
+    expect_same_attitudes(back.attitudes, d.attitudes);
+    EXPECT_EQ(back.gyro.size(), d.gyro.size());
+    EXPECT_EQ(back.truth.size(), d.truth.size());
+  }
+}
+
+TEST(WholeDatasetAttitudes, DefaultSigmaIsNotWritten) {
+  TempDir dir;
+  Dataset d = random_dataset_with_attitudes(22, false);
+  std::erase_if(d.attitudes, [](const TrackerAttitude& a) { return a.tracker == 1; });
+  write_dataset(dir.path(), d);
+  const std::string text = read_text(dir / "tracker_attitudes.csv");
+  EXPECT_EQ(text.substr(0, text.find('\n')), "t,tracker,qx,qy,qz,qw");
+  const Dataset back = load_dataset(dir.path());
+  expect_same_attitudes(back.attitudes, d.attitudes);
+  EXPECT_EQ(back.attitudes[0].cov_S, diag_sq(Eigen::Vector3d(1e-5, 1e-5, 6e-5)));
+}
+
+TEST(WholeDatasetAttitudes, StarsOnlyDatasetIsUnchanged) {
+  TempDir dir;
+  const Dataset d = random_dataset(23);
+  write_dataset(dir.path(), d);
+  EXPECT_EQ(list_dir(dir.path()), (std::vector<std::string>{"dataset.json", "gyro.csv", "stars.csv", "truth.csv"}));
+  EXPECT_EQ(read_text(dir / "dataset.json").find("attitude"), std::string::npos);
+  // The old overloads (no attitudes argument) write the same files.
+  TempDir dir2;
+  write_dataset(dir2.path(), d.info, d.gyro, d.exposures, std::span<const AttitudeSample>(d.truth));
+  for (const char* f : {"dataset.json", "gyro.csv", "stars.csv", "truth.csv"}) {
+    EXPECT_EQ(read_text(dir2 / f), read_text(dir / f)) << f;
+  }
+  const Dataset back = load_dataset(dir.path());
+  EXPECT_EQ(back.info.stars_file, std::optional<std::string>("stars.csv"));
+  EXPECT_FALSE(back.info.attitudes_file.has_value());
+  EXPECT_TRUE(back.attitudes.empty());
+  EXPECT_EQ(back.exposures.size(), d.exposures.size());
+}
+
+TEST(WholeDatasetAttitudes, FilesAndDataMustAgree) {
+  TempDir dir;
+  const Dataset d = random_dataset_with_attitudes(24, true);
+  const std::span<const AttitudeSample> truth(d.truth);
+  // Attitudes given, but info has no attitudes_file; and the reverse.
+  DatasetInfo no_file = d.info;
+  no_file.attitudes_file.reset();
+  EXPECT_THROW(write_dataset(dir.path(), no_file, d.gyro, d.exposures, d.attitudes, truth), std::invalid_argument);
+  EXPECT_THROW(write_dataset(dir.path(), d.info, d.gyro, d.exposures, truth), std::invalid_argument);
+  // Stars likewise: exposures without stars_file, stars_file without exposures.
+  DatasetInfo no_stars = d.info;
+  no_stars.stars_file.reset();
+  EXPECT_THROW(write_dataset(dir.path(), no_stars, d.gyro, d.exposures, d.attitudes, truth), std::invalid_argument);
+  EXPECT_THROW(write_dataset(dir.path(), d.info, d.gyro, {}, d.attitudes, truth), std::invalid_argument);
+  // Bad attitude data (checked like the reader) leaves nothing behind.
+  Dataset bad = d;
+  bad.attitudes[40].q_I_S = Quaternion::from_xyzw(0, 0, 0, 2);
+  EXPECT_THROW(write_dataset(dir.path(), bad), std::invalid_argument);
+  bad = d;
+  bad.attitudes[41].cov_S(0, 0) = 0.0;
+  EXPECT_THROW(write_dataset(dir.path(), bad), std::invalid_argument);
+  bad = d;
+  bad.attitudes[42].tracker = 9;
+  EXPECT_THROW(write_dataset(dir.path(), bad), std::invalid_argument);
+  EXPECT_TRUE(list_dir(dir.path()).empty());
+
+  // On disk: a missing attitudes file is reported at its key; an error inside it names the file.
+  write_text(dir / "dataset.json", kAttitudesJson);
+  write_text(dir / "gyro.csv", "t,wx,wy,wz\n0,0,0,0\n");
+  const std::string json_file = (dir / "dataset.json").string();
+  EXPECT_TRUE(FailsWith([&] { (void)read_dataset_info(dir.path()); }, json_file + ":12: ",
+                        "attitudes.file: file \"tracker_attitudes.csv\" not found"));
+  write_text(dir / "tracker_attitudes.csv", "t,tracker,qx,qy,qz,qw\n0,st1,0,0,0,1\n1,st2,0,0,0,1\n");
+  EXPECT_TRUE(FailsWith([&] { (void)load_dataset(dir.path()); }, (dir / "tracker_attitudes.csv").string() + ":3: ",
+                        "tracker \"st2\" declares no star_trackers[1].attitude_sigma in dataset.json"));
+  write_text(dir / "tracker_attitudes.csv", "t,tracker,qx,qy,qz,qw\n0,st1,0,0,0,1\n1,st1,0,0,0,-1\n");
+  const Dataset loaded = load_dataset(dir.path());
+  EXPECT_TRUE(loaded.exposures.empty());
+  ASSERT_EQ(loaded.attitudes.size(), 2u);
+  EXPECT_EQ(loaded.attitudes[1].q_I_S.w(), -1.0);
+  EXPECT_EQ(loaded.attitudes[1].cov_S, diag_sq(Eigen::Vector3d(1e-5, 1.5e-5, 8e-5)));
+}
+
 }  // namespace
 }  // namespace hamilton::io

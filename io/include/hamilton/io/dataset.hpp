@@ -6,8 +6,11 @@
 // A dataset is one directory:
 //   dataset.json  metadata: format, epoch, frame, gyro model, star trackers, file names
 //   gyro.csv      t,wx,wy,wz                         (GyroReader / GyroWriter)
-//   stars.csv     t,tracker,bx,by,bz,rx,ry,rz[,sigma][,star_id]  (StarReader / StarWriter)
+//   stars.csv     t,tracker,bx,by,bz,rx,ry,rz[,sigma][,star_id]  (optional*; StarReader / StarWriter)
+//   tracker_attitudes.csv  t,tracker,qx,qy,qz,qw[,sigma_x,sigma_y,sigma_z]
+//                 (optional*; TrackerAttitudeReader / TrackerAttitudeWriter)
 //   truth.csv     t,qx,qy,qz,qw[,bx,by,bz]           (optional; TruthReader / TruthWriter)
+//   * a dataset has star observations, tracker attitudes, or both: at least one of the two.
 //
 // Reading. Every problem in an input file is thrown as hamilton::InputError whose what() is
 // "FILE:LINE: message" (line 0, "FILE: message", when no line applies), naming the column where
@@ -47,13 +50,16 @@ inline constexpr std::string_view kDatasetFormat = "hamilton-dataset/1";
 
 /// Largest |‖v‖ − 1| accepted for the unit vectors b and r of stars.csv.
 inline constexpr double kUnitVectorTolerance = 1e-6;
-/// Largest |‖q‖ − 1| accepted for any quaternion read (dataset.json mountings, truth, estimates).
+/// Largest |‖q‖ − 1| accepted for any quaternion read (dataset.json mountings, truth, tracker
+/// attitudes, estimates).
 inline constexpr double kQuaternionNormTolerance = 1e-6;
 /// Physically meaningful ranges of the noise parameters and rates, checked by the readers (with the
 /// key or line at fault) and by the writers. They are far wider than any real sensor, and narrow
 /// enough that every derived quantity (σ², the discrete noise Q_d = arw²·Δt, a gyro step ω·Δt) is
 /// a normal double: a σ of 1e-300 would square to zero and make a covariance singular.
-///   star σ (dataset.json `sigma`, stars.csv `sigma`): [1e-10, 0.1] rad (20 µas … 5.7°);
+///   star σ (dataset.json `sigma`, stars.csv `sigma`): [1e-10, 0.1] rad (20 µas … 5.7°); also
+///     each component of a tracker attitude's σ (dataset.json `attitude_sigma`,
+///     tracker_attitudes.csv `sigma_x,sigma_y,sigma_z`);
 ///   gyro `arw`: [1e-12, 0.1] rad/s^½ (> 0: a noiseless gyro would make the batch's gyro
 ///     constraints infinitely stiff);
 ///   gyro `rrw`: 0 (a constant bias) or [1e-16, 1e-2] rad/s^{3/2};
@@ -109,7 +115,11 @@ struct DatasetInfo {
   std::string gyro_file = "gyro.csv";      ///< plain file name inside the dataset directory
   GyroModel gyro;                          ///< mounting q_B_G (default identity) and noise model
   std::vector<StarTracker> trackers;       ///< at least one; ids unique
-  std::string stars_file = "stars.csv";    ///< plain file name inside the dataset directory
+  /// Plain file name inside the dataset directory; absent when the dataset has no star
+  /// observations (then attitudes_file is set: a dataset has at least one of the two).
+  std::optional<std::string> stars_file = "stars.csv";
+  /// Present when the dataset has tracker attitude solutions (tracker_attitudes.csv).
+  std::optional<std::string> attitudes_file;
   std::optional<std::string> truth_file;   ///< present when the dataset has truth.csv
 };
 
@@ -121,8 +131,10 @@ struct DatasetInfo {
 ///   "bias_sigma", optional calibration "scale_factor" ([3 numbers]), "misalignment" (3 rows of 3
 ///   numbers, zero diagonal), "sigma_scale_factor", "sigma_misalignment"} (ranges above);
 ///   "star_trackers": non-empty array of {"id" (a valid CSV text field, unique), "q_body_sensor",
-///   "sigma", optional "latency", "sigma_alignment", "sigma_latency"} (ranges above); "stars":
-///   {"file"}; optional "truth": {"file"}. An absent calibration key leaves the default of
+///   "sigma", optional "latency", "sigma_alignment", "sigma_latency", optional "attitude_sigma"
+///   ([3 numbers], each in the star σ range)} (ranges above); "stars": {"file"} and "attitudes":
+///   {"file"}, each optional but at least one of them (otherwise an error at the line of the
+///   document's "{"); optional "truth": {"file"}. An absent calibration key leaves the default of
 ///   GyroModel / StarTracker (zero K and latency, the default prior σ). A prior σ key is one
 ///   value for its group: it fills every element of the per-element prior (the off-diagonal of
 ///   sigma_misalignment, whose diagonal stays 0).
@@ -138,7 +150,8 @@ DatasetInfo read_dataset_info(const std::filesystem::path& dir);
 /// The dataset.json text for `info` (keys in the order of the format description; numbers in
 /// shortest round-trip form). The calibration keys are written only when they differ from their
 /// defaults (a non-zero scale_factor, misalignment or latency; a prior σ other than the default),
-/// so a dataset without calibration is written exactly as before they existed. A prior σ is
+/// so a dataset without calibration is written exactly as before they existed; likewise
+/// attitude_sigma only when non-zero, "stars" and "attitudes" only when their file is set. A prior σ is
 /// written as its group's one value, so its elements must be equal (the diagonal of
 /// sigma_misalignment 0); per-element priors that differ (io::apply_calibration sets them) cannot
 /// be written in dataset.json. Throws std::invalid_argument when `info` breaks a rule above.
@@ -211,6 +224,38 @@ class StarReader {
   std::size_t exposure_line_ = 0;
 };
 
+/// Reads tracker_attitudes.csv: header `t,tracker,qx,qy,qz,qw`, optionally followed by all three of
+/// `sigma_x,sigma_y,sigma_z` (in any order). One row is one attitude solution q_I_S of one tracker
+/// (TrackerAttitude; the noise model is documented there). Rules, each an InputError at the row:
+/// t non-decreasing, and one tracker has at most one attitude per t (as stars.csv's exposures);
+/// `tracker` the id of one of `trackers` (TrackerAttitude::tracker is its index there);
+/// |‖q‖ − 1| ≤ kQuaternionNormTolerance (either sign: q is returned as written, not canonicalized
+/// or renormalized); each σ [rad, per sensor axis, z the boresight] in [kMinStarSigma,
+/// kMaxStarSigma]. Without the σ columns every row takes its tracker's attitude_sigma, and a
+/// tracker that declares none (zero) is an error naming the tracker and the key. cov_S = diag(σ²).
+class TrackerAttitudeReader {
+ public:
+  TrackerAttitudeReader(const std::filesystem::path& file, std::span<const StarTracker> trackers);
+  TrackerAttitudeReader(std::istream& in, std::string file_name, std::span<const StarTracker> trackers);
+  bool next(TrackerAttitude& out);
+  std::size_t line() const { return csv_.line(); }
+  /// Whether the file has the σ columns (otherwise every row has its tracker's default).
+  bool has_sigma() const { return sigma_col_[0].has_value(); }
+
+ private:
+  void init(std::span<const StarTracker> trackers);
+  csv::Reader csv_;
+  std::map<std::string, std::size_t, std::less<>> tracker_index_;
+  std::vector<StarTracker> trackers_;
+  std::optional<std::size_t> sigma_col_[3];  // all set or none
+  std::size_t rows_ = 0;
+  double last_t_ = 0.0;
+  std::size_t last_line_ = 0;
+  // Trackers that already have an attitude at last_t_, with their lines.
+  std::vector<std::size_t> trackers_at_t_;
+  std::vector<std::size_t> tracker_line_at_t_;
+};
+
 /// Reads truth.csv: header `t,qx,qy,qz,qw`, optionally followed by all three of `bx,by,bz` (in
 /// any order). t strictly increasing; q = q_I_B with |‖q‖ − 1| ≤ kQuaternionNormTolerance;
 /// b = gyro bias [rad/s] (AttitudeSample::bias is set exactly when the columns exist).
@@ -281,6 +326,39 @@ class StarWriter {
   std::vector<std::size_t> trackers_at_t_;
 };
 
+/// Which optional columns a TrackerAttitudeWriter emits.
+struct TrackerAttitudeColumns {
+  /// write sigma_x,sigma_y,sigma_z; without them every row's cov_S must be its tracker's default
+  /// diag(attitude_sigma²) (exactly, as the reader computes it), and that tracker must declare one
+  bool sigma = false;
+};
+
+/// Writes tracker_attitudes.csv (header `t,tracker,qx,qy,qz,qw`, then `sigma_x,sigma_y,sigma_z`
+/// when `columns.sigma`). Requires what the reader checks: tracker index valid, t finite and
+/// non-decreasing, at most one attitude per tracker and t, a finite q with
+/// |‖q‖ − 1| ≤ kQuaternionNormTolerance (written as given, either sign), a diagonal cov_S (the file
+/// holds one σ per axis; off-diagonal elements exactly 0) whose σ = √diag are in [kMinStarSigma,
+/// kMaxStarSigma], and at least one row before commit(). The file holds σ = √cov_S(i,i): a cov_S
+/// the reader produced (diag(σ²)) is written back bit for bit; another diagonal reads back as
+/// (√c)², within an ulp of c.
+class TrackerAttitudeWriter {
+ public:
+  TrackerAttitudeWriter(const std::filesystem::path& file, std::span<const StarTracker> trackers,
+                        TrackerAttitudeColumns columns = {});
+  void write(const TrackerAttitude& attitude);
+  void commit();
+  void stage(OutputSet& outputs);
+
+ private:
+  AtomicFile file_;
+  std::vector<StarTracker> trackers_;
+  TrackerAttitudeColumns columns_;
+  std::string buf_;
+  std::size_t rows_ = 0;
+  double last_t_ = 0.0;
+  std::vector<std::size_t> trackers_at_t_;
+};
+
 /// Writes truth.csv, with the bias columns when `with_bias` (then every sample must have a bias;
 /// otherwise none may). Requires t strictly increasing, finite values, unit quaternions within
 /// kQuaternionNormTolerance, at least one sample before commit(). Quaternions are written as given.
@@ -306,14 +384,15 @@ class TruthWriter {
 struct Dataset {
   DatasetInfo info;
   std::vector<GyroSample> gyro;
-  std::vector<StarExposure> exposures;
-  std::vector<AttitudeSample> truth;  ///< empty when info.truth_file is not set
+  std::vector<StarExposure> exposures;      ///< empty when info.stars_file is not set
+  std::vector<TrackerAttitude> attitudes;  ///< empty when info.attitudes_file is not set
+  std::vector<AttitudeSample> truth;       ///< empty when info.truth_file is not set
 };
 
 /// What load_dataset reads besides dataset.json, the gyro and the stars.
 enum class TruthLoading { load, skip };
 
-/// Reads dataset.json and every file it references; with TruthLoading::skip the truth file is not
+/// Reads dataset.json and every file it references (stars and tracker attitudes when named); with TruthLoading::skip the truth file is not
 /// read (an estimator does not need it, and it is usually the largest file), and `truth` stays
 /// empty.
 Dataset load_dataset(const std::filesystem::path& dir, TruthLoading truth = TruthLoading::load);
@@ -323,8 +402,15 @@ Dataset load_dataset(const std::filesystem::path& dir, TruthLoading truth = Trut
 /// to temporaries first and published only when all of them are complete, dataset.json last (the
 /// old dataset.json is removed before the first rename, so a crash midway leaves a dataset that is
 /// visibly incomplete, never one that mixes two runs); invalid data leaves the directory as it was. `truth` must be given exactly
-/// when info.truth_file is set. The stars file gets a sigma column when some star's sigma differs
-/// from its tracker's default, and a star_id column when some star has an id.
+/// when info.truth_file is set; `exposures` must be non-empty exactly when info.stars_file is set,
+/// `attitudes` exactly when info.attitudes_file is set. The stars file gets a sigma column when
+/// some star's sigma differs from its tracker's default, and a star_id column when some star has
+/// an id; the attitudes file gets its σ columns when some row's cov_S is not its tracker's default
+/// diag(attitude_sigma²) (or the tracker declares none). The overload without `attitudes` writes
+/// none (info.attitudes_file must then be unset).
+void write_dataset(const std::filesystem::path& dir, const DatasetInfo& info, std::span<const GyroSample> gyro,
+                   std::span<const StarExposure> exposures, std::span<const TrackerAttitude> attitudes,
+                   std::optional<std::span<const AttitudeSample>> truth = std::nullopt);
 void write_dataset(const std::filesystem::path& dir, const DatasetInfo& info, std::span<const GyroSample> gyro,
                    std::span<const StarExposure> exposures,
                    std::optional<std::span<const AttitudeSample>> truth = std::nullopt);
@@ -333,6 +419,10 @@ void write_dataset(const std::filesystem::path& dir, const Dataset& dataset);
 /// write_dataset without the commit: checks the data and stages the data files, then dataset.json,
 /// at the end of `outputs` (the caller may stage files of its own before, and must publish with
 /// outputs.commit_all(), which renames dataset.json last). Creates `dir` if missing.
+void stage_dataset(OutputSet& outputs, const std::filesystem::path& dir, const DatasetInfo& info,
+                   std::span<const GyroSample> gyro, std::span<const StarExposure> exposures,
+                   std::span<const TrackerAttitude> attitudes,
+                   std::optional<std::span<const AttitudeSample>> truth = std::nullopt);
 void stage_dataset(OutputSet& outputs, const std::filesystem::path& dir, const DatasetInfo& info,
                    std::span<const GyroSample> gyro, std::span<const StarExposure> exposures,
                    std::optional<std::span<const AttitudeSample>> truth = std::nullopt);
