@@ -66,6 +66,7 @@ struct EstimateCliOptions {
   std::optional<double> gyro_range_rad_s;
   std::string calibrate;                 // --calibrate LIST (empty: none)
   std::string calibration_in, calibration_out, reference_tracker;
+  std::vector<std::string> tracker_aem;  // --tracker-aem ID=FILE, repeatable
   bool window_given = false;             // --window on the command line (refused with --calibrate)
 };
 
@@ -145,6 +146,7 @@ void add_dataset_inputs(std::vector<io::RunPath>& inputs, const std::filesystem:
     const io::DatasetInfo info = io::read_dataset_info(dir);
     inputs.push_back({"the gyro file" + of, dir / info.gyro_file});
     if (info.stars_file) inputs.push_back({"the stars file" + of, dir / *info.stars_file});
+    if (info.attitudes_file) inputs.push_back({"the tracker attitudes file" + of, dir / *info.attitudes_file});
     if (info.truth_file) inputs.push_back({"the truth file" + of, dir / *info.truth_file});
   } catch (const InputError&) {
   }
@@ -177,6 +179,16 @@ int check_run_files(const EstimateCliOptions& c, const std::vector<Job>& jobs) {
   std::vector<io::RunPath> inputs;
   if (!c.manifest.empty()) inputs.push_back({"--manifest", c.manifest});
   if (!c.calibration_in.empty()) inputs.push_back({"--calibration-in", c.calibration_in});
+  std::vector<app::TrackerAemInput> tracker_aem;
+  for (const std::string& text : c.tracker_aem) {
+    try {
+      tracker_aem.push_back(app::parse_tracker_aem(text));
+    } catch (const std::invalid_argument& e) {
+      fmt::print(stderr, "hamilton estimate: error: {}\n", e.what());
+      return 2;
+    }
+    inputs.push_back({"--tracker-aem", tracker_aem.back().file});
+  }
   for (const Job& job : jobs) add_dataset_inputs(inputs, job.dataset);
   if (const std::optional<std::string> conflict = io::find_output_conflict(inputs, outputs)) {
     fmt::print(stderr, "hamilton estimate: error: {}; an output must not overwrite an input or another output\n",
@@ -325,6 +337,7 @@ int run_estimate(const EstimateCliOptions& c) {
   options.reference_tracker_id = c.reference_tracker;
   options.calibration_in = c.calibration_in;
   options.calibration_out = c.calibration_out;
+  for (const std::string& text : c.tracker_aem) options.tracker_aem.push_back(app::parse_tracker_aem(text));  // checked above
   if (groups.any()) options.batch.window_seconds = 0.0;
 
   Progress progress(!c.quiet && !c.json);
@@ -373,9 +386,12 @@ int run_estimate(const EstimateCliOptions& c) {
         d["rows"] = o.result.row_count;
         d["stars_used"] = o.result.stars_used;
         d["stars_rejected"] = o.result.stars_rejected;
+        d["attitudes_used"] = o.result.attitudes_used;
+        d["attitudes_rejected"] = o.result.attitudes_rejected;
         d["reinitializations"] = o.result.reinitializations;
         d["summary"] = o.result.solver_summary;
         d["fit"] = {{"stars", o.result.fit.stars},
+                    {"attitudes", o.result.fit.attitudes},
                     {"normalized_rms", o.result.fit.normalized_rms},
                     {"limit_rms", o.result.fit.limit_rms},
                     {"tested", o.result.fit.tested},
@@ -477,6 +493,9 @@ void add_estimate(CLI::App& app, Registry& registry) {
                   "Apply an earlier calibration result: its values become the nominal ones, its sigmas the priors");
   sub->add_option("--reference-tracker", o->reference_tracker,
                   "Calibration: the tracker whose mounting defines the body frame (default: the first in dataset.json)");
+  sub->add_option("--tracker-aem", o->tracker_aem,
+                  "ID=FILE: a CCSDS AEM read as the attitude measurements (q_I_S) of tracker ID, whose "
+                  "attitude_sigma dataset.json must declare (repeatable)");
   sub->add_flag("--quiet", o->quiet, "No progress and no summary (errors are still printed)");
   sub->add_flag("--json", o->json, "Print the summary as JSON (docs/cli-json.md)");
   sub->footer(

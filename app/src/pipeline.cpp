@@ -242,9 +242,12 @@ void run_mekf(const io::DatasetInfo& info, const MekfParameters& params, const E
   if (options.fault_detection) monitor.emplace(monitor_parameters(info, options));
   const FilterInputs::GyroSource next_gyro = in.open_gyro();
   const FilterInputs::ExposureSource next_exposure = in.open_exposures();
+  const FilterInputs::AttitudeSource next_attitude = open_attitudes(in);
   StarExposure exposure;
   bool have_exposure = next_exposure(exposure);
-  const bool any_exposure = have_exposure;
+  TrackerAttitude attitude;
+  bool have_attitude = next_attitude(attitude);
+  const bool any_measurement = have_exposure || have_attitude;
   GyroSample sample;
   DrainedEpochs drained;
   std::size_t k = 0;
@@ -275,11 +278,20 @@ void run_mekf(const io::DatasetInfo& info, const MekfParameters& params, const E
       filter.add_exposure(e);
     }
   };
+  // Tracker attitudes go to the filter directly: the fault monitor screens star exposures, and the
+  // filter's queue keeps every measurement in time order whatever the monitor's lag.
+  const auto add_attitudes_until = [&](double t) {
+    while (have_attitude && attitude.t <= t) {
+      filter.add_attitude(attitude);
+      have_attitude = next_attitude(attitude);
+    }
+  };
   while (next_gyro(sample)) {
     while (have_exposure && exposure.t <= sample.t) {
       add_exposure(exposure);
       have_exposure = next_exposure(exposure);
     }
+    add_attitudes_until(sample.t);
     if (monitor) {
       monitor->add_gyro(sample);
       drain_monitor();
@@ -298,6 +310,7 @@ void run_mekf(const io::DatasetInfo& info, const MekfParameters& params, const E
     add_exposure(exposure);
     have_exposure = next_exposure(exposure);
   }
+  add_attitudes_until(std::numeric_limits<double>::infinity());
   if (monitor) {
     monitor->finish();
     drain_monitor();
@@ -310,22 +323,27 @@ void run_mekf(const io::DatasetInfo& info, const MekfParameters& params, const E
   if (!drained.epochs.empty() || !drained.outside.empty()) on_epochs(drained);
   if (filter.calibrating()) calibration = filter.calibration();
   if (k < 2) throw std::invalid_argument("the gyro record has fewer than two samples");
-  if (!any_exposure) throw std::invalid_argument("the dataset has no star exposures");
+  if (!any_measurement) throw std::invalid_argument(kNoMeasurements);
   if (progress) progress("filtering", 1.0);
 }
 
 void collect_records(const std::vector<MeasurementRecord>& records, const EstimateOptions& options,
                      const EstimateSink& sink, EstimateResult& result) {
   for (const MeasurementRecord& m : records) {
-    if (m.kind != MeasurementKind::star) continue;
+    const bool attitude = m.kind == MeasurementKind::tracker_attitude;
+    if (m.kind != MeasurementKind::star && !attitude) continue;
     const bool rejected = is_rejection(m.verdict);
-    ++(rejected ? result.stars_rejected : result.stars_used);
-    // The fit test counts the stars whose innovation was tested against the model.
+    if (attitude) {
+      ++(rejected ? result.attitudes_rejected : result.attitudes_used);
+    } else {
+      ++(rejected ? result.stars_rejected : result.stars_used);
+    }
+    // The fit test counts the measurements whose innovation was tested against the model.
     const bool gated = m.verdict == Verdict::rejected_star_gate || m.verdict == Verdict::rejected_exposure_gate;
     if (m.verdict == Verdict::accepted || gated) ++result.fit.tested;
     if (gated) ++result.fit.rejected;
     if (m.verdict == Verdict::accepted) {
-      ++result.fit.stars;
+      ++(attitude ? result.fit.attitudes : result.fit.stars);
       result.fit.chi2 += m.nis;
     }
     if (!options.collect_residuals) continue;
@@ -335,6 +353,8 @@ void collect_records(const std::vector<MeasurementRecord>& records, const Estima
     s.index = m.index;
     s.star_id = m.star_id;
     s.residual = m.residual.head<2>();
+    s.attitude = attitude;
+    s.residual_z = attitude ? m.residual.z() : 0.0;
     s.sigma = m.sigma;
     s.nis = m.nis;
     s.rejected = rejected;
@@ -401,8 +421,8 @@ EstimateResult run_filter_or_smoother(const io::DatasetInfo& info, const FilterI
   }, on_excluded, faults, filtered_calibration);
   if (measurement_epochs == 0 || (smoother ? rts.size() == 0 : rows.empty())) {
     throw std::invalid_argument(
-        "no star exposure could initialize the filter (need an exposure with at least two usable, "
-        "non-collinear stars inside the gyro record)");
+        "no measurement could initialize the filter (need an exposure with at least two usable, "
+        "non-collinear stars, or a usable tracker attitude, inside the gyro record)");
   }
   if (smoother) {
     if (progress) progress("smoothing", 0.0);
@@ -424,6 +444,10 @@ EstimateResult run_filter_or_smoother(const io::DatasetInfo& info, const FilterI
       "{} measurement epochs, {} stars used, {} rejected, {} re-initializations, normalized NIS RMS {:.3f}",
       measurement_epochs, result.stars_used, result.stars_rejected + stars_excluded, result.reinitializations,
       result.fit.normalized_rms);
+  if (result.attitudes_used + result.attitudes_rejected > 0) {
+    result.solver_summary +=
+        fmt::format("; {} tracker attitudes used, {} rejected", result.attitudes_used, result.attitudes_rejected);
+  }
   report_faults(result, std::move(faults), stars_excluded);
   return result;
 }
@@ -441,17 +465,18 @@ std::function<bool(T&)> from_vector(const std::vector<T>& items) {
 
 namespace {
 
-// The declared latencies move exposure times by different amounts per tracker, so the corrected
-// stream is re-sorted: an exposure is released once no later one can come before it (the file is in
-// tagged-time order, so a later row's corrected time is at least the latest tag read minus the
-// largest latency). Ties keep the file order.
-class LatencyCorrectedExposures {
+// The declared latencies move exposure (and tracker attitude) times by different amounts per
+// tracker, so the corrected stream is re-sorted: an item is released once no later one can come
+// before it (the file is in tagged-time order, so a later row's corrected time is at least the latest
+// tag read minus the largest latency). Ties keep the file order.
+template <class Item>
+class LatencyCorrected {
  public:
-  LatencyCorrectedExposures(FilterInputs::ExposureSource source, std::vector<double> latencies)
+  LatencyCorrected(std::function<bool(Item&)> source, std::vector<double> latencies)
       : source_(std::move(source)), latencies_(std::move(latencies)),
         max_latency_(*std::max_element(latencies_.begin(), latencies_.end())) {}
 
-  bool next(StarExposure& out) {
+  bool next(Item& out) {
     for (;;) {
       if (!held_.empty() && (done_ || held_.front().t <= latest_tag_ - max_latency_)) {
         out = std::move(held_.front());
@@ -459,27 +484,36 @@ class LatencyCorrectedExposures {
         return true;
       }
       if (done_) return false;
-      StarExposure e;
+      Item e;
       if (!source_(e)) {
         done_ = true;
         continue;
       }
       latest_tag_ = e.t;
-      if (e.tracker < latencies_.size()) apply_known_latency(latencies_[e.tracker], e);
+      if (e.tracker < latencies_.size()) e.t = true_time(e.t, latencies_[e.tracker]);
       const auto at = std::upper_bound(held_.begin(), held_.end(), e.t,
-                                       [](double t, const StarExposure& x) { return t < x.t; });
+                                       [](double t, const Item& x) { return t < x.t; });
       held_.insert(at, std::move(e));
     }
   }
 
  private:
-  FilterInputs::ExposureSource source_;
+  std::function<bool(Item&)> source_;
   std::vector<double> latencies_;
   double max_latency_;
   double latest_tag_ = -std::numeric_limits<double>::infinity();
   bool done_ = false;
-  std::deque<StarExposure> held_;
+  std::deque<Item> held_;
 };
+
+template <class Item>
+std::function<std::function<bool(Item&)>()> latency_corrected(std::function<std::function<bool(Item&)>()> open,
+                                                              const std::vector<double>& latencies) {
+  return [open = std::move(open), latencies]() -> std::function<bool(Item&)> {
+    auto corrected = std::make_shared<LatencyCorrected<Item>>(open(), latencies);
+    return [corrected](Item& e) { return corrected->next(e); };
+  };
+}
 
 // The known sensor calibration of the dataset (docs/dataset-format.md, "Sensor calibration"),
 // applied to the inputs before the fault monitor and any estimator see them: every method then uses
@@ -497,10 +531,8 @@ FilterInputs with_known_calibration(FilterInputs in, const io::DatasetInfo& info
   std::vector<double> latencies;
   for (const StarTracker& t : info.trackers) latencies.push_back(t.latency);
   if (std::any_of(latencies.begin(), latencies.end(), [](double l) { return l != 0.0; })) {
-    in.open_exposures = [open = std::move(in.open_exposures), latencies]() -> FilterInputs::ExposureSource {
-      auto corrected = std::make_shared<LatencyCorrectedExposures>(open(), latencies);
-      return [corrected](StarExposure& e) { return corrected->next(e); };
-    };
+    in.open_exposures = latency_corrected<StarExposure>(std::move(in.open_exposures), latencies);
+    in.open_attitudes = latency_corrected<TrackerAttitude>(std::move(in.open_attitudes), latencies);
   }
   return in;
 }
@@ -509,24 +541,61 @@ FilterInputs inputs_in_memory(const io::Dataset& data) {
   FilterInputs in;
   in.open_gyro = [&data] { return from_vector(data.gyro); };
   in.open_exposures = [&data] { return from_vector(data.exposures); };
+  in.open_attitudes = [&data] { return from_vector(data.attitudes); };
   in.gyro_count = data.gyro.size();
   return in;
 }
 
-FilterInputs inputs_from_files(const std::filesystem::path& dir, const io::DatasetInfo& info) {
+// Two time-ordered attitude streams as one; at equal times the first stream's item comes first.
+FilterInputs::AttitudeSource merged(FilterInputs::AttitudeSource a, FilterInputs::AttitudeSource b) {
+  struct State {
+    FilterInputs::AttitudeSource a, b;
+    TrackerAttitude next_a, next_b;
+    bool have_a = false, have_b = false;
+  };
+  auto st = std::make_shared<State>();
+  st->a = std::move(a);
+  st->b = std::move(b);
+  st->have_a = st->a(st->next_a);
+  st->have_b = st->b(st->next_b);
+  return [st](TrackerAttitude& out) {
+    if (!st->have_a && !st->have_b) return false;
+    if (st->have_a && (!st->have_b || st->next_a.t <= st->next_b.t)) {
+      out = st->next_a;
+      st->have_a = st->a(st->next_a);
+    } else {
+      out = st->next_b;
+      st->have_b = st->b(st->next_b);
+    }
+    return true;
+  };
+}
+
+// The dataset's files, with `extra_attitudes` (time order; from --tracker-aem) beside its own.
+FilterInputs inputs_from_files(const std::filesystem::path& dir, const io::DatasetInfo& info,
+                               const std::vector<TrackerAttitude>& extra_attitudes) {
   FilterInputs in;
   in.open_gyro = [path = dir / info.gyro_file]() -> FilterInputs::GyroSource {
     auto reader = std::make_shared<io::GyroReader>(path);
     return [reader](GyroSample& g) { return reader->next(g); };
   };
-  if (!info.stars_file) {
-    // A dataset of tracker attitudes only: no star exposures.
-    in.open_exposures = []() -> FilterInputs::ExposureSource { return [](StarExposure&) { return false; }; };
-    return in;
+  if (info.stars_file) {
+    in.open_exposures = [path = dir / *info.stars_file, &info]() -> FilterInputs::ExposureSource {
+      auto reader = std::make_shared<io::StarReader>(path, info.trackers);
+      return [reader](StarExposure& e) { return reader->next(e); };
+    };
+  } else {
+    in.open_exposures = [] { return FilterInputs::ExposureSource([](StarExposure&) { return false; }); };
   }
-  in.open_exposures = [path = dir / *info.stars_file, &info]() -> FilterInputs::ExposureSource {
-    auto reader = std::make_shared<io::StarReader>(path, info.trackers);
-    return [reader](StarExposure& e) { return reader->next(e); };
+  in.open_attitudes = [&info, &extra_attitudes, path = info.attitudes_file ? dir / *info.attitudes_file
+                                                                           : std::filesystem::path()]() {
+    FilterInputs::AttitudeSource own = [](TrackerAttitude&) { return false; };
+    if (!path.empty()) {
+      auto reader = std::make_shared<io::TrackerAttitudeReader>(path, info.trackers);
+      own = [reader](TrackerAttitude& a) { return reader->next(a); };
+    }
+    if (extra_attitudes.empty()) return own;
+    return merged(std::move(own), from_vector(extra_attitudes));
   };
   return in;
 }
@@ -649,7 +718,7 @@ EstimateResult run_inputs(const io::DatasetInfo& info, const FilterInputs& in, c
 
 EstimateResult run_estimator(const io::Dataset& data, const EstimateOptions& options, const ProgressFn& progress) {
   if (data.gyro.size() < 2) throw std::invalid_argument("the gyro record has fewer than two samples");
-  if (data.exposures.empty()) throw std::invalid_argument("the dataset has no star exposures");
+  if (data.exposures.empty() && data.attitudes.empty()) throw std::invalid_argument(kNoMeasurements);
   std::vector<io::EstimateRow> rows;
   const EstimateSink sink{[&rows](const io::EstimateRow& r) { rows.push_back(r); }, {}};
   EstimateResult result = run_inputs(data.info, inputs_in_memory(data), options, sink, progress);
@@ -660,7 +729,69 @@ EstimateResult run_estimator(const io::Dataset& data, const EstimateOptions& opt
 EstimateResult run_estimator_streaming(const std::filesystem::path& dir, const io::DatasetInfo& info,
                                        const EstimateOptions& options, const EstimateSink& sink,
                                        const ProgressFn& progress) {
-  return run_inputs(info, inputs_from_files(dir, info), options, sink, progress);
+  std::vector<TrackerAttitude> aem;
+  for (const TrackerAemInput& input : options.tracker_aem) {
+    std::vector<TrackerAttitude> more = read_tracker_aem(info, input);
+    std::vector<TrackerAttitude> both;
+    both.reserve(aem.size() + more.size());
+    std::merge(aem.begin(), aem.end(), more.begin(), more.end(), std::back_inserter(both),
+               [](const TrackerAttitude& a, const TrackerAttitude& b) { return a.t < b.t; });
+    aem = std::move(both);
+  }
+  return run_inputs(info, inputs_from_files(dir, info, aem), options, sink, progress);
+}
+
+TrackerAemInput parse_tracker_aem(std::string_view text) {
+  const std::size_t eq = text.find('=');
+  if (eq == std::string_view::npos || eq == 0 || eq + 1 == text.size()) {
+    std::string message = "--tracker-aem: expected ID=FILE, got '";
+    message.append(text);
+    message += '\'';
+    throw std::invalid_argument(message);
+  }
+  return TrackerAemInput{std::string(text.substr(0, eq)), std::filesystem::path(std::string(text.substr(eq + 1)))};
+}
+
+std::vector<TrackerAttitude> read_tracker_aem(const io::DatasetInfo& info, const TrackerAemInput& input) {
+  std::size_t tracker = info.trackers.size();
+  for (std::size_t i = 0; i < info.trackers.size(); ++i) {
+    if (info.trackers[i].id == input.tracker_id) tracker = i;
+  }
+  if (tracker == info.trackers.size()) {
+    std::string message = "--tracker-aem: tracker '";
+    message += input.tracker_id;
+    message += "' is not declared in dataset.json (star_trackers[].id)";
+    throw std::invalid_argument(message);
+  }
+  const Eigen::Vector3d sigma = info.trackers[tracker].attitude_sigma;
+  if (!(sigma.minCoeff() > 0.0)) {
+    std::string message = "--tracker-aem: tracker '";
+    message += input.tracker_id;
+    message += "' declares no attitude_sigma in dataset.json (the AEM carries no covariance)";
+    throw std::invalid_argument(message);
+  }
+  const io::AemMessage message = io::read_aem(input.file, info.epoch);
+  std::vector<TrackerAttitude> out;
+  double last = -std::numeric_limits<double>::infinity();
+  for (const io::AemSegment& segment : message.segments) {
+    const std::vector<AttitudeSample> samples = io::to_q_inertial_body(segment, info.reference_frame);
+    // Overlapping segments would give the same instants twice, counted as independent measurements.
+    if (!samples.empty() && !(samples.front().t > last)) {
+      throw InputError(segment.source, segment.meta_line,
+                       "this segment starts at or before the end of the previous one: segments used as "
+                       "measurements must not overlap in time");
+    }
+    for (const AttitudeSample& s : samples) {
+      TrackerAttitude a;
+      a.t = s.t;
+      a.tracker = tracker;
+      a.q_I_S = s.q_I_B;  // the AEM's non-inertial frame is the tracker's S
+      a.cov_S = sigma.cwiseAbs2().asDiagonal();
+      out.push_back(a);
+      last = s.t;
+    }
+  }
+  return out;
 }
 
 namespace {
@@ -722,10 +853,11 @@ void write_estimate(const std::filesystem::path& path, const io::DatasetInfo& in
   commit_outputs(outputs, path);
 }
 
-ResidualWriter::ResidualWriter(const std::filesystem::path& path, const io::DatasetInfo& info)
-    : path_(path), file_(as_input_error(path, [&] { return open_output(path); })) {
+ResidualWriter::ResidualWriter(const std::filesystem::path& path, const io::DatasetInfo& info, bool attitude_columns)
+    : path_(path), attitude_columns_(attitude_columns), file_(as_input_error(path, [&] { return open_output(path); })) {
   for (const StarTracker& t : info.trackers) tracker_ids_.push_back(t.id);
-  file_.stream() << "t,tracker,index,star_id,res_x,res_y,sigma,nis,rejected,verdict\n";
+  file_.stream() << (attitude_columns_ ? "t,tracker,index,star_id,res_x,res_y,sigma,nis,rejected,verdict,kind,res_z\n"
+                                       : "t,tracker,index,star_id,res_x,res_y,sigma,nis,rejected,verdict\n");
 }
 
 void ResidualWriter::write(const StarVerdict& s) {
@@ -734,6 +866,12 @@ void ResidualWriter::write(const StarVerdict& s) {
   const std::string& tracker = s.tracker < tracker_ids_.size() ? tracker_ids_[s.tracker] : kUnknown;
   fmt::format_to(std::back_inserter(line_), "{},{},{},{},{},{},{},{},{},{}\n", s.t, tracker, s.index, s.star_id,
                  s.residual.x(), s.residual.y(), s.sigma, s.nis, s.rejected ? 1 : 0, s.verdict);
+  if (attitude_columns_) {
+    line_.pop_back();
+    fmt::format_to(std::back_inserter(line_), ",{},{}\n", s.attitude ? "attitude" : "star", s.residual_z);
+  } else if (s.attitude) {
+    throw std::logic_error("a tracker attitude in a residual log without attitude columns");
+  }
   file_.stream() << line_;
 }
 
@@ -749,7 +887,9 @@ void ResidualWriter::stage(io::OutputSet& outputs) {
 
 void stage_residuals(io::OutputSet& outputs, const std::filesystem::path& path, const io::DatasetInfo& info,
                      const std::vector<StarVerdict>& residuals) {
-  ResidualWriter writer(path, info);
+  const bool attitudes = info.attitudes_file.has_value() ||
+                         std::any_of(residuals.begin(), residuals.end(), [](const StarVerdict& s) { return s.attitude; });
+  ResidualWriter writer(path, info, attitudes);
   for (const StarVerdict& s : residuals) writer.write(s);
   writer.stage(outputs);
 }
@@ -787,7 +927,7 @@ EstimateResult estimate_files(const std::filesystem::path& dir, const EstimateOp
     as_input_error(out, [&] { csv.emplace(open_output(out), io::EstimateColumns{.cov_att_offdiag = true}); });
   }
   std::optional<ResidualWriter> log;
-  if (!residuals.empty()) log.emplace(residuals, info);
+  if (!residuals.empty()) log.emplace(residuals, info, info.attitudes_file.has_value() || !options.tracker_aem.empty());
   EstimateSink sink;
   sink.row = [&](const io::EstimateRow& r) {
     if (csv) {

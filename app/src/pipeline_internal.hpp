@@ -14,17 +14,29 @@ namespace hamilton::app {
 /// 1σ of each and the attitude off-diagonal covariances. The same for every method.
 io::EstimateRow make_row(double t, const Quaternion& q_I_B, const Eigen::Vector3d& bias_B, const Matrix6d& P);
 
-/// The inputs of one run: the gyro record and the star exposures, each in file order, each of
-/// which can be read more than once (the smoother reads the gyro a second time for its rows at
-/// gyro times; the batch reads both twice: to find the record's extent and its faults, then
-/// window by window).
+/// The inputs of one run: the gyro record, the star exposures and the tracker attitudes, each in
+/// time order, each of which can be read more than once (the smoother reads the gyro a second time
+/// for its rows at gyro times; the batch reads them twice: to find the record's extent and its
+/// faults, then window by window). A dataset without stars or without attitudes has a source that
+/// returns nothing.
 struct FilterInputs {
   using GyroSource = std::function<bool(GyroSample&)>;
   using ExposureSource = std::function<bool(StarExposure&)>;
+  using AttitudeSource = std::function<bool(TrackerAttitude&)>;
   std::function<GyroSource()> open_gyro;
   std::function<ExposureSource()> open_exposures;
+  std::function<AttitudeSource()> open_attitudes;
   std::size_t gyro_count = 0;  // for the progress fraction; 0 = unknown
 };
+
+/// in.open_attitudes(), or a source that returns nothing when the inputs have none.
+inline FilterInputs::AttitudeSource open_attitudes(const FilterInputs& in) {
+  if (in.open_attitudes) return in.open_attitudes();
+  return [](TrackerAttitude&) { return false; };
+}
+
+/// The error for a record with neither star exposures nor tracker attitudes.
+inline constexpr const char* kNoMeasurements = "the dataset has no measurements (no star exposures, no tracker attitudes)";
 
 /// The fault monitor's settings for a dataset: options.faults with the dataset's sensors.
 FaultMonitorParameters monitor_parameters(const io::DatasetInfo& info, const EstimateOptions& options);

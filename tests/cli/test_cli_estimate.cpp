@@ -381,7 +381,7 @@ TEST_F(EstimateCli, AnEstimateTheModelRejectsExitsThreeWithItsReasons) {
     // The fit test or the rejected fraction (the fault monitor may isolate the trackers whose stars
     // the model rejects, which leaves the filter few stars, almost all rejected).
     EXPECT_TRUE(r.output.find("the residuals do not fit the model") != std::string::npos ||
-                r.output.find("tested stars") != std::string::npos)
+                r.output.find("tested measurements") != std::string::npos)
         << method << ": " << r.output;
   }
   const CliRun j = hamilton("estimate " + q(bad) + " --method smoother --json --out " + q(tmp.path / "s.csv"), true);

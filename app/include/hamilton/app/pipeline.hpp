@@ -53,6 +53,21 @@ const char* to_string(Method method);
 ///     that fits in one window is still solved in one.
 batch::BatchOptions program_batch_options();
 
+/// One `--tracker-aem ID=FILE`: an AEM file used as the attitude measurements of tracker `tracker_id`.
+struct TrackerAemInput {
+  std::string tracker_id;
+  std::filesystem::path file;
+};
+
+/// "ID=FILE" → TrackerAemInput; throws std::invalid_argument when either side is empty.
+TrackerAemInput parse_tracker_aem(std::string_view text);
+
+/// The attitude measurements of an AEM file for tracker `tracker` of `info` (see
+/// EstimateOptions::tracker_aem), in time order. Throws InputError (FILE:LINE) for a bad file, a
+/// frame that is not the dataset's reference frame, or overlapping segments, and
+/// std::invalid_argument for an undeclared tracker or one without attitude_sigma.
+std::vector<TrackerAttitude> read_tracker_aem(const io::DatasetInfo& info, const TrackerAemInput& input);
+
 struct EstimateOptions {
   Method method = Method::mekf;
   OutputTimes at = OutputTimes::exposures;
@@ -82,6 +97,13 @@ struct EstimateOptions {
   /// (`--calibration-out`, published with the estimate). Empty: none.
   std::filesystem::path calibration_in;
   std::filesystem::path calibration_out;
+  /// estimate_files only (`--tracker-aem ID=FILE`): CCSDS AEM files read as the attitude
+  /// measurements of a declared tracker (TrackerAttitude), beside the dataset's own. The AEM's
+  /// attitude is taken as q_I_S of that tracker: its inertial frame must be the dataset's
+  /// reference_frame, the other frame is the tracker's S. σ per sensor axis is the tracker's
+  /// attitude_sigma (dataset.json), which must be declared; a declared latency applies as to the
+  /// tracker's other rows. Segments must not overlap in time.
+  std::vector<TrackerAemInput> tracker_aem;
 };
 
 /// Whether a fit that failed without calibration suggests calibration errors, for the hint of
@@ -118,9 +140,11 @@ const char* to_string(batch::Loss loss);
 OutputTimes parse_output_times(std::string_view name);
 const char* to_string(OutputTimes at);
 
-/// One star measurement: the residual the estimator saw and what it did with it. MEKF and
-/// smoother: the innovation at the filter's prediction (the smoother does not revisit gating);
-/// batch: the residual at the solution.
+/// One measurement (a star, or a tracker attitude when `attitude`): the residual the estimator saw
+/// and what it did with it. MEKF and smoother: the innovation at the filter's prediction (the
+/// smoother does not revisit gating); batch: the residual at the solution. A tracker attitude's
+/// residual is the rotation vector Log(q̂_I_S⁻¹ ⊗ q_I_S) in S [rad] (x, y in `residual`, z, the
+/// boresight, in `residual_z`), with sigma 0 (its covariance is per axis) and nis over 3 dof.
 struct StarVerdict {
   double t = 0.0;                                    ///< [s]
   std::size_t tracker = 0;                           ///< index into DatasetInfo::trackers
@@ -131,6 +155,8 @@ struct StarVerdict {
   double nis = 0.0;                                  ///< residualᵀ S⁻¹ residual (MEKF) or |r/σ|² (batch)
   bool rejected = false;
   std::string verdict;                               ///< "accepted", "star gate", "edited", …
+  bool attitude = false;                             ///< a tracker attitude (index 0, no star_id)
+  double residual_z = 0.0;                           ///< attitude only: the boresight component [rad]
 };
 
 /// The fit test: whether the estimator's measurements agree with its model (docs/estimators.md,
@@ -145,9 +171,10 @@ struct StarVerdict {
 /// more than kMaxRejectedFraction of the tested stars rejected (gates, σ-editing), or no star at
 /// all accepted.
 struct FitCheck {
-  std::size_t stars = 0;            ///< accepted stars in T
+  std::size_t stars = 0;            ///< accepted stars in T (2 dof each)
+  std::size_t attitudes = 0;        ///< accepted tracker attitudes in T (3 dof each; NIS χ²(3))
   double chi2 = 0.0;                ///< T
-  double normalized_rms = 0.0;      ///< √(T / 2n); 0 without stars
+  double normalized_rms = 0.0;      ///< √(T / dof), dof = 2·stars + 3·attitudes; 0 without any
   double limit_rms = 0.0;           ///< the rejection threshold of normalized_rms
   std::size_t tested = 0;           ///< stars that were tested: accepted + rejected by a gate or edit
   std::size_t rejected = 0;         ///< of those, rejected
@@ -171,6 +198,8 @@ struct EstimateResult {
   std::vector<StarVerdict> residuals;   ///< when collect_residuals (and no sink took them)
   std::size_t stars_used = 0;            ///< star measurements accepted (or used to initialize)
   std::size_t stars_rejected = 0;        ///< rejected by gating, editing, or as unusable
+  std::size_t attitudes_used = 0;        ///< tracker attitudes accepted (or used to initialize)
+  std::size_t attitudes_rejected = 0;    ///< tracker attitudes rejected (gate, editing, unusable, outside)
   std::size_t reinitializations = 0;     ///< MEKF/smoother: attitude re-initializations
   std::string solver_summary;            ///< one line about the solve (iterations, cost, …)
   FitCheck fit;                          ///< the fit test's statistic (see FitCheck)
@@ -245,7 +274,9 @@ void write_estimate(const std::filesystem::path& path, const io::DatasetInfo& in
                     OutputFormat format);
 
 /// Writes the residual log atomically as CSV:
-/// `t,tracker,index,star_id,res_x,res_y,sigma,nis,rejected,verdict` (tracker as its id; radians).
+/// `t,tracker,index,star_id,res_x,res_y,sigma,nis,rejected,verdict` (tracker as its id; radians),
+/// followed by `kind,res_z` when the dataset has tracker attitudes or a row is one: kind "star" or
+/// "attitude"; an attitude's residual is (res_x, res_y, res_z) in S, its sigma 0.
 /// "-" as for write_estimate.
 void write_residuals(const std::filesystem::path& path, const io::DatasetInfo& info,
                      const std::vector<StarVerdict>& residuals);
@@ -268,7 +299,9 @@ void commit_outputs(io::OutputSet& outputs, const std::filesystem::path& name);
 /// leaves nothing. File-system errors are InputError(path, 0, …).
 class ResidualWriter {
  public:
-  ResidualWriter(const std::filesystem::path& path, const io::DatasetInfo& info);
+  /// `attitude_columns`: append `kind,res_z` (see write_residuals); needed when any row is a
+  /// tracker attitude.
+  ResidualWriter(const std::filesystem::path& path, const io::DatasetInfo& info, bool attitude_columns);
   void write(const StarVerdict& s);
   void commit();
   /// Adds the log, complete, to `outputs` (to be published with the run's other outputs) instead
@@ -278,6 +311,7 @@ class ResidualWriter {
  private:
   std::filesystem::path path_;
   std::vector<std::string> tracker_ids_;
+  bool attitude_columns_ = false;
   io::AtomicFile file_;
   std::string line_;
 };
