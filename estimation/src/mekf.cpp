@@ -484,20 +484,21 @@ struct ExposureStars {
   std::size_t first = 0, count = 0;
 };
 
-// One tracker quaternion after validation, expressed in B.
+// One tracker quaternion after validation: the measurement itself (for the update, through
+// tracker_attitude_residual) and its image in B (for an initialization from it).
 struct UsableAttitude {
   std::size_t record = 0;  // index into the group's record list
-  Quaternion q_meas_I_B = Quaternion::identity();
-  Eigen::Matrix3d R_B = Eigen::Matrix3d::Identity();  // noise covariance rotated into B [rad²]
+  TrackerAttitude m;       // q_I_S normalized, cov_S symmetrized
+  Quaternion q_meas_I_B = Quaternion::identity();     // q_I_S ⊗ q_B_S* with the current mounting
+  Eigen::Matrix3d R_B = Eigen::Matrix3d::Identity();  // cov_S rotated into B [rad²]
 };
 
-// The innovation y of one tracker quaternion (it observes the attitude only: H = [I 0 …]) and the
-// factor of its covariance S = P_θθ + R, with the NIS logged in `rec`; false when the gate rejects
-// it. Shared by the plain and the calibrating update.
-bool attitude_innovation(const MekfState& state, bool gating, double gate, const UsableAttitude& a,
-                         MeasurementRecord& rec, Eigen::Vector3d& y, Eigen::LLT<Eigen::Matrix3d>& llt) {
-  y = boxminus(a.q_meas_I_B, state.q_I_B);
-  llt.compute(state.P.topLeftCorner<3, 3>() + a.R_B);
+// The χ²(3) gate of one tracker quaternion with innovation y (in S) and innovation covariance S:
+// the residual and NIS go into `rec`; false when the gate rejects it. `llt` holds the factor of S
+// for the gain. Shared by the plain and the calibrating update.
+bool attitude_gate(bool gating, double gate, const Eigen::Vector3d& y, const Eigen::Matrix3d& S,
+                   MeasurementRecord& rec, Eigen::LLT<Eigen::Matrix3d>& llt) {
+  llt.compute(S);
   const double nis = y.dot(llt.solve(y));
   rec.residual = y;
   rec.nis = nis;
@@ -627,8 +628,11 @@ Mekf::Group Mekf::validate_group(const std::vector<Pending>& group) const {
         const Eigen::Matrix3d R_B_S = to_rotation_matrix(q_B_S);
         UsableAttitude a;
         a.record = g.records.size();
-        a.q_meas_I_B = (m.q_I_S.normalized() * q_B_S.conjugate()).normalized();
-        a.R_B = R_B_S * (0.5 * (m.cov_S + m.cov_S.transpose())) * R_B_S.transpose();
+        a.m = m;
+        a.m.q_I_S = m.q_I_S.normalized();
+        a.m.cov_S = 0.5 * (m.cov_S + m.cov_S.transpose());
+        a.q_meas_I_B = (a.m.q_I_S * q_B_S.conjugate()).normalized();
+        a.R_B = R_B_S * a.m.cov_S * R_B_S.transpose();
         g.attitudes.push_back(a);
       }
       g.records.push_back(std::move(rec));
@@ -787,18 +791,23 @@ void Mekf::update_with_attitudes(Group& g) {
     update_with_attitudes_calibrated(g);
     return;
   }
+  // One tracker quaternion at a time, each linearized at the estimate the previous one left
+  // (models.hpp: y = Log(q̂_I_S⁻¹ ⊗ q_meas) in S, H = J_l⁻¹(y) R_S_B over δθ, R = cov_S).
   for (std::size_t i = g.first_attitude_update; i < g.attitudes.size(); ++i) {
     const UsableAttitude& a = g.attitudes[i];
-    Eigen::Vector3d y;
+    const TrackerAttitudeResidual r = tracker_attitude_residual(state_.q_I_B, params_.trackers[a.m.tracker].q_B_S, a.m);
+    const Eigen::Matrix<double, 6, 3> PHt = state_.P.leftCols<3>() * r.H.transpose();
     Eigen::LLT<Eigen::Matrix3d> llt;
     g.considered = true;
-    if (!attitude_innovation(state_, params_.gating, coeffs_.attitude_gate, a, g.records[a.record], y, llt)) continue;
-    // K = P Hᵀ S⁻¹ with H = [I 0].
-    const Eigen::Matrix<double, 6, 3> K = llt.solve(state_.P.topRows<3>()).transpose();
-    const Vector6d dx = K * y;
-    Matrix6d IKH = Matrix6d::Identity();
-    IKH.leftCols<3>() -= K;
-    state_.P = IKH * state_.P * IKH.transpose() + K * a.R_B * K.transpose();
+    if (!attitude_gate(params_.gating, coeffs_.attitude_gate, r.y, r.H * PHt.topRows<3>() + r.R,
+                       g.records[a.record], llt)) {
+      continue;
+    }
+    const Eigen::Matrix<double, 6, 3> K = llt.solve(PHt.transpose()).transpose();
+    const Vector6d dx = K * r.y;
+    Matrix6d L = Matrix6d::Identity();  // Joseph form L P Lᵀ + K R Kᵀ, L = I − K [H 0]
+    L.leftCols<3>() -= K * r.H;
+    state_.P = L * state_.P * L.transpose() + K * r.R * K.transpose();
     symmetrize(state_.P);
     state_.q_I_B = boxplus(state_.q_I_B, Eigen::Vector3d(dx.head<3>()));
     state_.bias_B += dx.tail<3>();
@@ -1029,24 +1038,38 @@ void Mekf::update_with_stars_calibrated(Group& g) {
 }
 
 void Mekf::update_with_attitudes_calibrated(Group& g) {
-  // The tracker quaternion (in B with the current mounting estimate) observes the attitude only:
-  // H = [I 0 0]; its dependence on δ_S and dL is not modelled (docs/estimators.md), but the
-  // update keeps the augmented covariance consistent.
+  // As update_with_attitudes, over the augmented state, with calibrated_tracker_attitude_residual:
+  // H = [H_θ 0 H_c], H_c nonzero in this tracker's δ_S (if estimated) and dL (if estimated)
+  // columns only, the latency model's rate that of the star update (the gyro sample covering the
+  // group's time, corrected with k̂ and b̂).
   const Eigen::Index n = cal_layout_.size();
   const Eigen::Index N = 6 + n;
+  const Eigen::Vector3d omega_B = rate_matrix_ * last_omega_G_ - state_.bias_B;
   Eigen::MatrixXd Pf;
+  Eigen::MatrixXd H(3, N);
   for (std::size_t i = g.first_attitude_update; i < g.attitudes.size(); ++i) {
     const UsableAttitude& a = g.attitudes[i];
-    Eigen::Vector3d y;
+    const std::size_t tr = a.m.tracker;
+    const std::optional<Eigen::Index> off_S = cal_layout_.alignment(tr);
+    const std::optional<Eigen::Index> off_L = cal_layout_.latency(tr);
+    const Eigen::Vector3d delta_S = off_S ? Eigen::Vector3d(state_.c.segment<3>(*off_S)) : Eigen::Vector3d::Zero();
+    const double dL = off_L ? state_.c[*off_L] : 0.0;
+    const CalibratedTrackerAttitudeResidual r =
+        calibrated_tracker_attitude_residual(state_.q_I_B, params_.trackers[tr].q_B_S, delta_S, dL, omega_B, a.m);
+    H.setZero();
+    H.leftCols<3>() = r.H_theta;
+    if (off_S) H.middleCols<3>(6 + *off_S) = r.H_S;
+    if (off_L) H.col(6 + *off_L) = r.H_L;
+    assemble(state_, Pf);
+    const Eigen::MatrixXd PHt = Pf * H.transpose();
     Eigen::LLT<Eigen::Matrix3d> llt;
     g.considered = true;
-    if (!attitude_innovation(state_, params_.gating, coeffs_.attitude_gate, a, g.records[a.record], y, llt)) continue;
-    assemble(state_, Pf);
-    const Eigen::MatrixXd K = llt.solve(Pf.topRows(3)).transpose();
-    const Eigen::VectorXd dx = K * y;
-    Eigen::MatrixXd IKH = Eigen::MatrixXd::Identity(N, N);
-    IKH.leftCols(3) -= K;
-    Pf = (IKH * Pf * IKH.transpose()).eval() + K * a.R_B * K.transpose();
+    if (!attitude_gate(params_.gating, coeffs_.attitude_gate, r.y, H * PHt + r.R, g.records[a.record], llt)) continue;
+    const Eigen::MatrixXd K = llt.solve(PHt.transpose()).transpose();
+    const Eigen::VectorXd dx = K * r.y;
+    Eigen::MatrixXd L = Eigen::MatrixXd::Identity(N, N);
+    L -= K * H;
+    Pf = (L * Pf * L.transpose()).eval() + K * r.R * K.transpose();
     symmetrize(Pf);
     split(Pf, state_);
     state_.q_I_B = boxplus(state_.q_I_B, Eigen::Vector3d(dx.head<3>()));

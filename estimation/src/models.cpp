@@ -101,6 +101,16 @@ StarResidual star_residual(const Quaternion& q_I_B, const Quaternion& q_B_S, con
   return out;
 }
 
+TrackerAttitudeResidual tracker_attitude_residual(const Quaternion& q_I_B, const Quaternion& q_B_S,
+                                                  const TrackerAttitude& m) {
+  TrackerAttitudeResidual out;
+  // Log picks w ≥ 0 itself, so the measured sign drops out here and nowhere else.
+  out.y = Log((q_I_B * q_B_S).conjugate() * m.q_I_S);
+  out.H = left_jacobian_inverse(out.y) * to_rotation_matrix(q_B_S).transpose();
+  out.R = 0.5 * (m.cov_S + m.cov_S.transpose());
+  return out;
+}
+
 Eigen::Matrix3d gyro_error_matrix(const GyroErrorVector& k) {
   return Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(k.data());
 }
@@ -126,6 +136,24 @@ CalibratedStarResidual calibrated_star_residual(const Quaternion& q_I_B, const Q
   out.H_theta = s.H * to_rotation_matrix(dq_L).transpose();
   out.H_S = s.H * to_rotation_matrix(q_B_S) * right_jacobian(delta_S);
   out.H_L = -(s.H * omega_B);
+  return out;
+}
+
+CalibratedTrackerAttitudeResidual calibrated_tracker_attitude_residual(const Quaternion& q_I_B,
+                                                                      const Quaternion& q_B_S_nominal,
+                                                                      const Eigen::Vector3d& delta_S, double dL,
+                                                                      const Eigen::Vector3d& omega_B,
+                                                                      const TrackerAttitude& m) {
+  // As calibrated_star_residual: no renormalization, so that δ_S = 0, dL = 0 is the plain arithmetic.
+  const Quaternion dq_L = Exp(Eigen::Vector3d(-omega_B * dL));
+  const Quaternion q_B_S = q_B_S_nominal * Exp(delta_S);
+  const TrackerAttitudeResidual a = tracker_attitude_residual(q_I_B * dq_L, q_B_S, m);
+  CalibratedTrackerAttitudeResidual out;
+  out.y = a.y;
+  out.R = a.R;
+  out.H_theta = a.H * to_rotation_matrix(dq_L).transpose();
+  out.H_S = left_jacobian_inverse(a.y) * right_jacobian(delta_S);
+  out.H_L = -(a.H * omega_B);
   return out;
 }
 

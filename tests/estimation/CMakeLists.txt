@@ -14,3 +14,4 @@ hamilton_add_test(test_mekf_calibration test_mekf_calibration.cpp LIBS hamilton:
 hamilton_add_test(test_batch_solver test_batch_solver.cpp LIBS hamilton_batch_internal)
 hamilton_add_test(test_fault_monitor test_fault_monitor.cpp LIBS hamilton::estimation)
 hamilton_add_test(test_batch_calibration_covariance test_batch_calibration_covariance.cpp LIBS hamilton_batch_internal hamilton::sim)
+hamilton_add_test(test_tracker_attitude_model test_tracker_attitude_model.cpp LIBS hamilton::estimation)

@@ -24,8 +24,10 @@
 //     after every accepted star (the correction is reset into q̂, b̂ and the next star's residual
 //     is computed at the new estimate), Joseph form, symmetrized; χ² gating per star and per
 //     exposure; every rejection is logged.
-//   * tracker-quaternion measurements (trackers that output q_I_S): residual
-//     y = (q_I_S ⊗ q_B_S*) ⊟ q̂ with H = [I₃ 0], χ²(3) gating.
+//   * tracker-quaternion measurements (trackers that output q_I_S): the shared model of
+//     models.hpp, tracker_attitude_residual: y = Log((q̂ ⊗ q_B_S)⁻¹ ⊗ q_I_S) in S (the sign of q_I_S
+//     does not matter), H = [J_l⁻¹(y) R_S_B 0], R = cov_S, Joseph form, χ²(3) gating, one at a time
+//     after the stars.
 //   * initialization from QUEST on the first exposure group (all exposures at the same time, of
 //     any trackers) with ≥ 2 usable, non-collinear stars, or from a tracker quaternion, or given
 //     by the caller; automatic re-initialization after long gaps (see MekfParameters).
@@ -43,8 +45,9 @@
 //     the current mountings and no latency): P_θθ += M P_cc Mᵀ, P_θc = −M P_cc; a
 //     re-initialization (rules 1 and 2, initialize()) resets the attitude/bias part only: ĉ and
 //     P_cc are kept and P_xc is zeroed;
-//   * tracker quaternions update the augmented covariance with H = [I 0 0] (their dependence on
-//     δ_S and dL is not modelled).
+//   * tracker quaternions use calibrated_tracker_attitude_residual (models.hpp) with H over
+//     (δθ, that tracker's δ_S if estimated, its dL if estimated), the latency rate of the stars;
+//     an initialization from a tracker quaternion is taken as uncorrelated with δc.
 // With no group on, none of this runs: the filter is bit for bit the plain 6-state MEKF.
 //
 // Errors: the constructor, set_state() and initialize() throw MekfError for invalid input. The
@@ -207,7 +210,9 @@ struct MeasurementRecord {
   std::size_t index = 0;                ///< index of the star in its exposure (0 for quaternions)
   std::string star_id;                  ///< catalog identifier of the star (may be empty)
   int dof = 2;                          ///< 2 for stars, 3 for tracker quaternions
-  Eigen::Vector3d residual = Eigen::Vector3d::Zero();  ///< first `dof` entries used [rad]
+  /// First `dof` entries used [rad]: a star's tangent-plane residual (StarResidual::y); a tracker
+  /// quaternion's rotation vector in its sensor frame S (TrackerAttitudeResidual::y).
+  Eigen::Vector3d residual = Eigen::Vector3d::Zero();
   double sigma = 0.0;                   ///< star: 1σ per axis used [rad]; quaternion: 0
   double nis = 0.0;                     ///< normalized innovation squared (0 when not computed)
   Verdict verdict = Verdict::accepted;
@@ -365,7 +370,8 @@ class Mekf {
   /// the exposure gate can undo it: per-star χ²(2) gate, Joseph form, reset after every accepted
   /// star; the records get the residual, NIS and verdict. Precondition: initialized.
   void update_with_stars(Group& g);
-  /// Tracker-quaternion updates (χ²(3) gate, Joseph form), in input order, after the stars.
+  /// Tracker-quaternion updates (tracker_attitude_residual, χ²(3) gate, Joseph form), in input
+  /// order, after the stars, each relinearized at the estimate the previous one left.
   /// Precondition: initialized.
   void update_with_attitudes(Group& g);
   /// Re-initialization rule 2 (MekfParameters::reinit_after_rejections): counts groups in which

@@ -74,6 +74,25 @@ struct StarResidual {
 /// Preconditions: obs.b_S and obs.r_I unit, obs.sigma > 0.
 StarResidual star_residual(const Quaternion& q_I_B, const Quaternion& q_B_S, const StarObservation& obs);
 
+/// The attitude solution of a tracker (TrackerAttitude) as a residual in the sensor frame S:
+///   q̂_I_S = q_I_B ⊗ q_B_S,   y = Log(q̂_I_S⁻¹ ⊗ q_I_S,meas) ∈ ℝ³ [rad],   E[y yᵀ] = cov_S at the truth.
+/// With the measurement model q_I_S,meas = q_true_I_S ⊗ Exp(v_S) (measurements.hpp), y is exactly v_S
+/// at the true attitude, so R = cov_S with no rotation. Log takes the short way (|y| ≤ π, w ≥ 0), so
+/// q_I_S,meas and −q_I_S,meas give the same y, bit for bit: the sign of the measured quaternion never
+/// matters. Sign convention of StarResidual: y ≈ H δθ + v for q_true = q_I_B ⊞ δθ, and y at
+/// q_I_B ⊞ δθ is y − H δθ to first order, with the exact derivative at y (not only at y = 0):
+///   q_I_B ⊗ Exp(δθ) ⊗ q_B_S = q̂_I_S ⊗ Exp(R_S_B δθ),   Log(Exp(−e) ⊗ Exp(y)) = y − J_l⁻¹(y) e + O(e²),
+///   H = J_l⁻¹(y) R_S_B,   R_S_B = R(q_B_S)ᵀ.
+/// (J_l⁻¹ is core/manifold.hpp's left_jacobian_inverse; H → R_S_B as y → 0.)
+/// Preconditions: unit quaternions; m.cov_S symmetric positive definite (not checked here).
+struct TrackerAttitudeResidual {
+  Eigen::Vector3d y;   ///< residual / innovation in S [rad]
+  Eigen::Matrix3d H;   ///< ∂y_true/∂δθ (right perturbation of q_I_B, body frame)
+  Eigen::Matrix3d R;   ///< covariance of y's noise: m.cov_S symmetrized [rad²]
+};
+TrackerAttitudeResidual tracker_attitude_residual(const Quaternion& q_I_B, const Quaternion& q_B_S,
+                                                  const TrackerAttitude& m);
+
 // ---------------------------------------------------------------------------------------------
 // In-flight calibration (calibration.hpp, calibration_state.hpp): the gyro error k and the star
 // model with a tracker's alignment error δ_S and remaining latency dL. Shared by the MEKF, the RTS
@@ -122,5 +141,32 @@ struct CalibratedStarResidual {
 CalibratedStarResidual calibrated_star_residual(const Quaternion& q_I_B, const Quaternion& q_B_S_nominal,
                                                 const Eigen::Vector3d& delta_S, double dL,
                                                 const Eigen::Vector3d& omega_B, const StarObservation& obs);
+
+/// The tracker-attitude residual with a tracker's calibration (the model of the batch's
+/// CalibratedTrackerAttitudeCost), with the latency and alignment models of
+/// calibrated_star_residual:
+///   q_a   = q_I_B ⊗ Exp(−ω_B dL),   q_B_S = q_B_S,nominal ⊗ Exp(δ_S),
+///   y     = tracker_attitude_residual(q_a, q_B_S, m).y   [rad, S].
+/// With H the tracker_attitude_residual H at (q_a, q_B_S) (= J_l⁻¹(y) R(q_B_S)ᵀ) and
+/// R_L = R(Exp(−ω_B dL)):
+///   H_theta = H R_Lᵀ                     q_I_B ⊗ Exp(δθ) ⊗ Exp(−ω_B dL) = q_a ⊗ Exp(R_Lᵀ δθ)   [1]
+///   H_S     = J_l⁻¹(y) J_r(δ_S)          q_B_S is the last factor of q̂_I_S: Exp(δ_S + ε) =
+///                                        Exp(δ_S) Exp(J_r(δ_S) ε) perturbs q̂_I_S on the right [1]
+///   H_L     = −H ω_B                     Exp(−ω(dL + ε)) = Exp(−ω dL) Exp(−ω ε)             [rad/s]
+/// At δ_S = 0 and dL = 0 the products with Exp(0) are exact, so y and H_theta equal
+/// tracker_attitude_residual(q_I_B, q_B_S_nominal, m)'s bit for bit. Preconditions: those of
+/// tracker_attitude_residual; δ_S, dL and ω_B finite.
+struct CalibratedTrackerAttitudeResidual {
+  Eigen::Vector3d y;        ///< residual / innovation in S [rad]
+  Eigen::Matrix3d H_theta;  ///< ∂y_true/∂δθ
+  Eigen::Matrix3d H_S;      ///< ∂y_true/∂δ_S
+  Eigen::Vector3d H_L;      ///< ∂y_true/∂dL [rad/s]
+  Eigen::Matrix3d R;        ///< m.cov_S symmetrized [rad²]
+};
+CalibratedTrackerAttitudeResidual calibrated_tracker_attitude_residual(const Quaternion& q_I_B,
+                                                                      const Quaternion& q_B_S_nominal,
+                                                                      const Eigen::Vector3d& delta_S, double dL,
+                                                                      const Eigen::Vector3d& omega_B,
+                                                                      const TrackerAttitude& m);
 
 }  // namespace hamilton
