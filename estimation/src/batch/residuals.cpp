@@ -254,6 +254,74 @@ std::unique_ptr<ceres::CostFunction> make_autodiff_calibrated_gyro_interval_cost
       new CalibratedGyroIntervalFunctor(preintegrated));
 }
 
+// ---- Tracker attitudes ----------------------------------------------------------------------
+
+namespace {
+
+// The measurement with q_I_S normalized and cov_S symmetrized, after the checks of the header.
+TrackerAttitude checked_attitude(const Quaternion& q_B_S, const TrackerAttitude& m) {
+  if (!q_B_S.is_unit(1e-9)) throw ResidualError("tracker attitude cost: the tracker mounting q_B_S must be unit");
+  if (!(m.q_I_S.xyzw().allFinite() && m.q_I_S.is_unit(1e-6))) {
+    throw ResidualError("tracker attitude cost: the measured q_I_S must be a unit quaternion");
+  }
+  const double scale = m.cov_S.cwiseAbs().maxCoeff();
+  if (!(m.cov_S.allFinite() && (m.cov_S - m.cov_S.transpose()).cwiseAbs().maxCoeff() <= 1e-9 * scale)) {
+    throw ResidualError("tracker attitude cost: cov_S must be finite and symmetric");
+  }
+  TrackerAttitude out = m;
+  out.q_I_S = m.q_I_S.normalized();
+  out.cov_S = 0.5 * (m.cov_S + m.cov_S.transpose());
+  return out;
+}
+
+}  // namespace
+
+TrackerAttitudeCost::TrackerAttitudeCost(const Quaternion& q_B_S, const TrackerAttitude& m)
+    : q_B_S_(q_B_S), m_(checked_attitude(q_B_S, m)), L_(sqrt_information(m_.cov_S)) {}
+
+bool TrackerAttitudeCost::Evaluate(double const* const* parameters, double* residuals, double** jacobians) const {
+  const double norm = Eigen::Map<const Eigen::Vector4d>(parameters[0]).norm();
+  const std::optional<Quaternion> q_I_B = load_attitude(parameters[0]);
+  if (!q_I_B) return false;
+  const TrackerAttitudeResidual a = tracker_attitude_residual(*q_I_B, q_B_S_, m_);
+  Eigen::Map<Eigen::Vector3d>{residuals} = L_ * a.y;
+  if (jacobians != nullptr && jacobians[0] != nullptr) {
+    const Eigen::Matrix3d J = -L_ * a.H;
+    Eigen::Map<AmbientJacobian<3>>{jacobians[0]} = to_ambient<3>(J, *q_I_B, norm);
+  }
+  return true;
+}
+
+CalibratedTrackerAttitudeCost::CalibratedTrackerAttitudeCost(const Quaternion& q_B_S_nominal, const TrackerAttitude& m,
+                                                             const Eigen::Vector3d& omega_B)
+    : q_B_S_nominal_(q_B_S_nominal),
+      m_(checked_attitude(q_B_S_nominal, m)),
+      L_(sqrt_information(m_.cov_S)),
+      omega_B_(omega_B) {
+  if (!omega_B.allFinite()) throw ResidualError("calibrated tracker attitude cost: the body rate must be finite");
+}
+
+bool CalibratedTrackerAttitudeCost::Evaluate(double const* const* parameters, double* residuals,
+                                             double** jacobians) const {
+  const double norm = Eigen::Map<const Eigen::Vector4d>(parameters[0]).norm();
+  const std::optional<Quaternion> q_I_B = load_attitude(parameters[0]);
+  if (!q_I_B) return false;
+  const Eigen::Map<const Eigen::Vector3d> delta_S(parameters[1]);
+  const double dL = parameters[2][0];
+  if (!(delta_S.allFinite() && std::isfinite(dL))) return false;
+  const CalibratedTrackerAttitudeResidual a =
+      calibrated_tracker_attitude_residual(*q_I_B, q_B_S_nominal_, Eigen::Vector3d(delta_S), dL, omega_B_, m_);
+  Eigen::Map<Eigen::Vector3d>{residuals} = L_ * a.y;
+  if (jacobians == nullptr) return true;
+  if (jacobians[0] != nullptr) {
+    const Eigen::Matrix3d J = -L_ * a.H_theta;
+    Eigen::Map<AmbientJacobian<3>>{jacobians[0]} = to_ambient<3>(J, *q_I_B, norm);
+  }
+  if (jacobians[1] != nullptr) Eigen::Map<Jacobian33>{jacobians[1]} = -L_ * a.H_S;
+  if (jacobians[2] != nullptr) Eigen::Map<Eigen::Vector3d>{jacobians[2]} = -L_ * a.H_L;
+  return true;
+}
+
 CalibrationPriorCost::CalibrationPriorCost(const Eigen::VectorXd& x_prior, const Eigen::VectorXd& sigma)
     : x_prior_(x_prior) {
   if (x_prior.size() < 1 || x_prior.size() != sigma.size()) {

@@ -290,6 +290,50 @@ struct CalibratedGyroIntervalFunctor {
 std::unique_ptr<ceres::CostFunction> make_autodiff_calibrated_gyro_interval_cost(
     const CalibratedPreintegratedRotation& preintegrated);
 
+// ---------------------------------------------------------------------------------------------
+// Tracker attitude solutions: the shared model of models.hpp (tracker_attitude_residual)
+// ---------------------------------------------------------------------------------------------
+
+/// One attitude solution q_I_S of a tracker mounted at q_B_S (TrackerAttitude):
+///   y = tracker_attitude_residual(q_I_B, q_B_S, m).y = Log((q_I_B ⊗ q_B_S)⁻¹ ⊗ q_I_S) ∈ ℝ³ [rad, S],
+///   r = L y,   L = sqrt_information(cov_S)   (Lᵀ L = cov_S⁻¹: r has identity covariance).
+/// Tangent Jacobian ∂r/∂δθ = −L H, H = J_l⁻¹(y) R(q_B_S)ᵀ (y(q ⊞ δθ) = y − H δθ + O(δθ²)). The sign of
+/// q_I_S does not matter (Log takes the short way). Parameter block: q_I_B (4). Preconditions
+/// (ResidualError): q_B_S and m.q_I_S unit within 1e-6, m.cov_S symmetric (within 1e-9 relative;
+/// symmetrized) and positive definite.
+class TrackerAttitudeCost final : public ceres::SizedCostFunction<3, 4> {
+ public:
+  TrackerAttitudeCost(const Quaternion& q_B_S, const TrackerAttitude& m);
+  bool Evaluate(double const* const* parameters, double* residuals, double** jacobians) const override;
+  /// L = sqrt_information(cov_S).
+  const Eigen::Matrix3d& sqrt_info() const { return L_; }
+
+ private:
+  Quaternion q_B_S_;
+  TrackerAttitude m_;
+  Eigen::Matrix3d L_;
+};
+
+/// TrackerAttitudeCost with the tracker's alignment error δ_S and remaining latency dL
+/// (calibrated_tracker_attitude_residual, the models of CalibratedStarCost):
+///   q_a = q_I_B ⊗ Exp(−ω_B dL),   q_B_S = q_B_S,nominal ⊗ Exp(δ_S),   r = L Log((q_a ⊗ q_B_S)⁻¹ ⊗ q_I_S).
+/// Tangent Jacobians (H_theta, H_S, H_L of calibrated_tracker_attitude_residual):
+///   ∂r/∂δθ = −L H_theta,   ∂r/∂δ_S = −L H_S,   ∂r/∂dL = −L H_L.
+/// Parameter blocks: q_I_B (4), δ_S (3) [rad], dL (1) [s]. At δ_S = 0, dL = 0 it is
+/// TrackerAttitudeCost, bit for bit. Preconditions: those of TrackerAttitudeCost, ω_B finite.
+class CalibratedTrackerAttitudeCost final : public ceres::SizedCostFunction<3, 4, 3, 1> {
+ public:
+  CalibratedTrackerAttitudeCost(const Quaternion& q_B_S_nominal, const TrackerAttitude& m,
+                                const Eigen::Vector3d& omega_B);
+  bool Evaluate(double const* const* parameters, double* residuals, double** jacobians) const override;
+
+ private:
+  Quaternion q_B_S_nominal_;
+  TrackerAttitude m_;
+  Eigen::Matrix3d L_;
+  Eigen::Vector3d omega_B_;
+};
+
 /// A Gaussian prior on one Euclidean calibration block of size n ≥ 1 (k: 9, δ_S: 3, dL: 1),
 /// independent per element, N(x_prior_i, σ_i²):
 ///   r_i = (x_i − x_prior_i) / σ_i,   ∂r/∂x = diag(1/σ_i).

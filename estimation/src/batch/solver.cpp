@@ -109,6 +109,28 @@ std::size_t validate_exposures(std::span<const StarTracker> trackers, std::span<
   return stars;
 }
 
+// Tracker attitudes are checked in full here (the star checks that edit a star as invalid have no
+// counterpart: an attitude solution that is not a rotation, or has no valid covariance, is a
+// reader's or caller's error).
+void validate_attitudes(std::span<const StarTracker> trackers, std::span<const TrackerAttitude> attitudes) {
+  for (const TrackerAttitude& a : attitudes) {
+    const std::string at = "a tracker attitude at t = " + std::to_string(a.t);
+    if (!std::isfinite(a.t)) fail("a tracker attitude time is not finite");
+    if (a.tracker >= trackers.size()) {
+      fail(at + " names tracker " + std::to_string(a.tracker) + " but only " + std::to_string(trackers.size()) +
+           " trackers are given");
+    }
+    if (!(a.q_I_S.xyzw().allFinite() && a.q_I_S.is_unit(1e-6))) fail(at + ": q_I_S must be a unit quaternion");
+    const Eigen::Matrix3d& C = a.cov_S;
+    const double scale = C.cwiseAbs().maxCoeff();
+    const Eigen::LLT<Eigen::Matrix3d> llt(0.5 * (C + C.transpose()));
+    if (!(C.allFinite() && (C - C.transpose()).cwiseAbs().maxCoeff() <= 1e-9 * scale) || llt.info() != Eigen::Success ||
+        !(Eigen::Matrix3d(llt.matrixL()).diagonal().minCoeff() > 1e-150 * std::sqrt(scale))) {
+      fail(at + ": cov_S must be finite, symmetric and positive definite");
+    }
+  }
+}
+
 void validate_samples(std::span<const GyroSample> samples, double t_min, double t_max) {
   if (samples.size() < 2) fail("need at least two gyro samples");
   for (std::size_t i = 0; i < samples.size(); ++i) {
@@ -121,7 +143,7 @@ void validate_samples(std::span<const GyroSample> samples, double t_min, double 
     std::ostringstream out;
     out.precision(17);
     out << "the gyro samples [" << samples.front().t << ", " << samples.back().t
-        << "] s do not cover the exposures [" << t_min << ", " << t_max << "] s";
+        << "] s do not cover the measurements [" << t_min << ", " << t_max << "] s";
     fail(out.str());
   }
 }
@@ -132,8 +154,10 @@ bool usable(const StarObservation& s) {
 }
 
 // The window's data: epochs [first, last] of the sorted exposures.
-detail::PreparedData prepare(std::span<const StarExposure* const> sorted, std::span<const StarTracker> trackers,
-                             const GyroModel& gyro, const BatchOptions& options) {
+detail::PreparedData prepare(std::span<const StarExposure* const> sorted,
+                             std::span<const TrackerAttitude* const> sorted_attitudes,
+                             std::span<const StarTracker> trackers, const GyroModel& gyro,
+                             const BatchOptions& options) {
   detail::PreparedData d;
   for (const StarTracker& tr : trackers) d.q_B_S.push_back(tr.q_B_S);
   if (options.calibration.any()) {
@@ -143,15 +167,41 @@ detail::PreparedData prepare(std::span<const StarExposure* const> sorted, std::s
                                    ? options.calibration_prior_mean
                                    : Eigen::VectorXd::Zero(d.calibration.size());
   }
+  // The epochs: the distinct times of both kinds, merged.
+  for (const StarExposure* e : sorted) d.t.push_back(e->t);
+  for (const TrackerAttitude* a : sorted_attitudes) d.t.push_back(a->t);
+  std::sort(d.t.begin(), d.t.end());
+  d.t.erase(std::unique(d.t.begin(), d.t.end()), d.t.end());
+  const auto epoch_of = [&d](double t) {
+    return static_cast<std::size_t>(std::lower_bound(d.t.begin(), d.t.end(), t) - d.t.begin());
+  };
+  for (std::size_t i = 0; i < sorted_attitudes.size(); ++i) {
+    const TrackerAttitude* a = sorted_attitudes[i];
+    detail::PreparedAttitude p;
+    p.epoch = epoch_of(a->t);
+    p.tracker = a->tracker;
+    p.m = a;
+    for (std::size_t j = i; j-- > 0 && sorted_attitudes[j]->t == a->t;) {
+      if (sorted_attitudes[j]->tracker == a->tracker) ++p.index;
+    }
+    d.attitudes.push_back(p);
+  }
+  std::size_t next_attitude = 0;
+  for (std::size_t k = 0; k < d.t.size(); ++k) {
+    while (next_attitude < d.attitudes.size() && d.attitudes[next_attitude].epoch < k) ++next_attitude;
+    d.attitude_begin.push_back(next_attitude);
+  }
+  d.attitude_begin.push_back(d.attitudes.size());
+  std::size_t k_star = 0;
   for (const StarExposure* e : sorted) {
-    if (d.t.empty() || e->t != d.t.back()) {
-      d.t.push_back(e->t);
+    while (k_star < d.t.size() && d.t[k_star] <= e->t) {
       d.star_begin.push_back(d.stars.size());
+      ++k_star;
     }
     const StarTracker& tr = trackers[e->tracker];
     for (std::size_t i = 0; i < e->stars.size(); ++i) {
       detail::PreparedStar s;
-      s.epoch = d.t.size() - 1;
+      s.epoch = k_star - 1;
       s.tracker = e->tracker;
       s.index = i;
       s.obs = &e->stars[i];
@@ -159,7 +209,7 @@ detail::PreparedData prepare(std::span<const StarExposure* const> sorted, std::s
       if (usable(s.observation())) d.stars.push_back(s);
     }
   }
-  d.star_begin.push_back(d.stars.size());
+  while (d.star_begin.size() < d.t.size() + 1) d.star_begin.push_back(d.stars.size());
   return d;
 }
 
@@ -200,8 +250,8 @@ namespace detail {
 
 InitialGuess initialize(const GyroModel& gyro, std::span<const StarTracker> trackers,
                         std::span<const GyroSample> samples, std::span<const StarExposure* const> exposures,
-                        const PreparedData& data, const BatchOptions& options, double bias_sigma,
-                        const AttitudePrior* prior) {
+                        std::span<const TrackerAttitude* const> attitudes, const PreparedData& data,
+                        const BatchOptions& options, double bias_sigma, const AttitudePrior* prior) {
   const std::size_t N = data.t.size();
   std::vector<std::optional<Quaternion>> q(N);
   std::vector<std::optional<Eigen::Vector3d>> b(N);
@@ -213,7 +263,7 @@ InitialGuess initialize(const GyroModel& gyro, std::span<const StarTracker> trac
     p.trackers.assign(trackers.begin(), trackers.end());
     Mekf filter(p);
     if (prior) filter.initialize(data.t.front(), prior->q_I_B, prior->P_att);
-    std::size_t ie = 0;
+    std::size_t ie = 0, ia = 0;
     std::size_t k = 0;
     auto drain = [&]() {
       for (const MekfEpoch& e : filter.take_epochs()) {
@@ -227,10 +277,12 @@ InitialGuess initialize(const GyroModel& gyro, std::span<const StarTracker> trac
     };
     for (const GyroSample& g : samples) {
       while (ie < exposures.size() && exposures[ie]->t <= g.t) filter.add_exposure(*exposures[ie++]);
+      while (ia < attitudes.size() && attitudes[ia]->t <= g.t) filter.add_attitude(*attitudes[ia++]);
       filter.add_gyro(g);
       drain();
     }
     while (ie < exposures.size()) filter.add_exposure(*exposures[ie++]);
+    while (ia < attitudes.size()) filter.add_attitude(*attitudes[ia++]);
     filter.finish();
     drain();
   } else {
@@ -240,10 +292,15 @@ InitialGuess initialize(const GyroModel& gyro, std::span<const StarTracker> trac
         const PreparedStar& s = data.stars[i];
         pairs.push_back(VectorPair{rotate(data.q_B_S[s.tracker], s.obs->b_S), s.obs->r_I, s.sigma});
       }
-      if (pairs.size() < 2) continue;
-      try {
-        q[k] = quest(pairs).q_I_B;
-      } catch (const WahbaError&) {  // degenerate geometry: this epoch is chained by the gyro
+      if (pairs.size() >= 2) {
+        try {
+          q[k] = quest(pairs).q_I_B;
+        } catch (const WahbaError&) {  // degenerate geometry: a tracker attitude or the gyro chain
+        }
+      }
+      if (!q[k] && data.attitude_begin[k] < data.attitude_begin[k + 1]) {
+        const PreparedAttitude& a = data.attitudes[data.attitude_begin[k]];
+        q[k] = (a.m->q_I_S.normalized() * data.q_B_S[a.tracker].conjugate()).normalized();
       }
     }
   }
@@ -346,6 +403,8 @@ struct WindowedBatch::Impl {
   BatchResult stats;
   double rms_sum = 0.0;
   std::size_t used_total = 0;
+  double attitude_rms_sum = 0.0;
+  std::size_t attitudes_total = 0;
   Clock::time_point started = Clock::now();
 
   // Joins. Every window's estimate at t is weighted by the distance from t to the nearest edge of
@@ -450,7 +509,8 @@ struct WindowedBatch::Impl {
     std::erase_if(retained, [&](const Solved& s) { return windows[s.w].end < until; });
   }
 
-  void solve(std::span<const GyroSample> samples, std::span<const StarExposure* const> given) {
+  void solve(std::span<const GyroSample> samples, std::span<const StarExposure* const> given,
+             std::span<const TrackerAttitude* const> given_attitudes) {
     if (next >= windows.size()) fail("solve_next: every window has been solved");
     const std::size_t w = next++;
     const BatchWindow win = windows[w];
@@ -460,13 +520,27 @@ struct WindowedBatch::Impl {
       if (e->t >= win.start && e->t <= win.end) part.push_back(e);
     }
     std::stable_sort(part.begin(), part.end(), [](const auto* a, const auto* b) { return a->t < b->t; });
-    if (!part.empty()) solve_window_data(w, samples, part, until);
+    std::vector<const TrackerAttitude*> apart;
+    for (const TrackerAttitude* a : given_attitudes) {
+      if (a->t >= win.start && a->t <= win.end) apart.push_back(a);
+    }
+    std::stable_sort(apart.begin(), apart.end(), [](const auto* a, const auto* b) { return a->t < b->t; });
+    if (!part.empty() || !apart.empty()) solve_window_data(w, samples, part, apart, until);
     finalize(until);
   }
 
   void solve_window_data(std::size_t w, std::span<const GyroSample> samples, const std::vector<const StarExposure*>& part,
-                         double until) {
-    validate_samples(samples, part.front()->t, part.back()->t);
+                         const std::vector<const TrackerAttitude*>& apart, double until) {
+    double t_min = HUGE_VAL, t_max = -HUGE_VAL;
+    if (!part.empty()) {
+      t_min = part.front()->t;
+      t_max = part.back()->t;
+    }
+    if (!apart.empty()) {
+      t_min = std::min(t_min, apart.front()->t);
+      t_max = std::max(t_max, apart.back()->t);
+    }
+    validate_samples(samples, t_min, t_max);
     // Unusable stars are reported once, by the window that makes their time final.
     for (const StarExposure* e : part) {
       if (!(e->t >= final_until && e->t < until)) continue;
@@ -483,7 +557,7 @@ struct WindowedBatch::Impl {
         pending.edits.push_back(std::move(r));
       }
     }
-    detail::PreparedData data = prepare(part, trackers, gyro, options);
+    detail::PreparedData data = prepare(part, apart, trackers, gyro, options);
     assign_bias_blocks(data, options, t_first);
     const std::span<const GyroSample> range = sample_range(samples, data.t.front(), data.t.back());
     if (options.progress) {
@@ -495,7 +569,8 @@ struct WindowedBatch::Impl {
     }
     const auto ti = Clock::now();
     const AttitudePrior* prior = w == 0 && options.initial_attitude ? &*options.initial_attitude : nullptr;
-    detail::InitialGuess guess = detail::initialize(gyro, trackers, range, part, data, options, bias_sigma, prior);
+    detail::InitialGuess guess =
+        detail::initialize(gyro, trackers, range, part, apart, data, options, bias_sigma, prior);
     stats.timings.initialization += std::chrono::duration<double>(Clock::now() - ti).count();
 
     Solved solved;
@@ -513,6 +588,9 @@ struct WindowedBatch::Impl {
     stats.stars_used += o.stars_used;
     rms_sum += o.star_rms * o.star_rms * static_cast<double>(o.stars_used);
     used_total += o.stars_used;
+    stats.attitudes_used += o.attitudes_used;
+    attitude_rms_sum += o.attitude_rms * o.attitude_rms * static_cast<double>(o.attitudes_used);
+    attitudes_total += o.attitudes_used;
     if (!o.converged) {
       stats.converged = false;
       stats.termination = o.termination;
@@ -548,12 +626,17 @@ WindowedBatch::~WindowedBatch() = default;
 const std::vector<BatchWindow>& WindowedBatch::windows() const { return impl_->windows; }
 std::size_t WindowedBatch::next_window() const { return impl_->next; }
 
-void WindowedBatch::solve_next(std::span<const GyroSample> samples, std::span<const StarExposure> exposures) {
+void WindowedBatch::solve_next(std::span<const GyroSample> samples, std::span<const StarExposure> exposures,
+                               std::span<const TrackerAttitude> attitudes) {
   validate_exposures(impl_->trackers, exposures);
+  validate_attitudes(impl_->trackers, attitudes);
   std::vector<const StarExposure*> given;
   given.reserve(exposures.size());
   for (const StarExposure& e : exposures) given.push_back(&e);
-  impl_->solve(samples, given);
+  std::vector<const TrackerAttitude*> given_attitudes;
+  given_attitudes.reserve(attitudes.size());
+  for (const TrackerAttitude& a : attitudes) given_attitudes.push_back(&a);
+  impl_->solve(samples, given, given_attitudes);
 }
 
 BatchChunk WindowedBatch::take_final() { return std::exchange(impl_->pending, BatchChunk{}); }
@@ -569,6 +652,9 @@ BatchResult WindowedBatch::summary() const {
   r.final_cost = m.stats.final_cost;
   r.stars_used = m.stats.stars_used;
   r.star_rms = m.used_total > 0 ? std::sqrt(m.rms_sum / static_cast<double>(m.used_total)) : 0.0;
+  r.attitudes_used = m.stats.attitudes_used;
+  r.attitude_rms =
+      m.attitudes_total > 0 ? std::sqrt(m.attitude_rms_sum / static_cast<double>(m.attitudes_total)) : 0.0;
   r.windows = m.stats.windows;
   r.converged = m.stats.converged;
   r.termination = m.stats.termination;
@@ -581,16 +667,37 @@ BatchResult WindowedBatch::summary() const {
 BatchResult solve_batch(const GyroModel& gyro, std::span<const StarTracker> trackers,
                         std::span<const GyroSample> samples, std::span<const StarExposure> exposures,
                         const BatchOptions& options) {
+  return solve_batch(gyro, trackers, samples, exposures, std::span<const TrackerAttitude>(), options);
+}
+
+BatchResult solve_batch(const GyroModel& gyro, std::span<const StarTracker> trackers,
+                        std::span<const GyroSample> samples, std::span<const StarExposure> exposures,
+                        std::span<const TrackerAttitude> attitudes, const BatchOptions& options) {
   validate_models(gyro, trackers, options);
-  if (exposures.empty()) fail("no star exposures");
-  if (validate_exposures(trackers, exposures) == 0) fail("the exposures contain no stars");
+  if (exposures.empty() && attitudes.empty()) fail("no star exposures and no tracker attitudes");
+  if (validate_exposures(trackers, exposures) == 0 && attitudes.empty()) fail("the exposures contain no stars");
+  validate_attitudes(trackers, attitudes);
   std::vector<const StarExposure*> sorted;
   sorted.reserve(exposures.size());
   for (const StarExposure& e : exposures) sorted.push_back(&e);
   std::stable_sort(sorted.begin(), sorted.end(), [](const auto* a, const auto* b) { return a->t < b->t; });
-  validate_samples(samples, sorted.front()->t, sorted.back()->t);
+  std::vector<const TrackerAttitude*> sorted_attitudes;
+  sorted_attitudes.reserve(attitudes.size());
+  for (const TrackerAttitude& a : attitudes) sorted_attitudes.push_back(&a);
+  std::stable_sort(sorted_attitudes.begin(), sorted_attitudes.end(),
+                   [](const auto* a, const auto* b) { return a->t < b->t; });
+  double t_first = HUGE_VAL, t_last = -HUGE_VAL;
+  if (!sorted.empty()) {
+    t_first = sorted.front()->t;
+    t_last = sorted.back()->t;
+  }
+  if (!sorted_attitudes.empty()) {
+    t_first = std::min(t_first, sorted_attitudes.front()->t);
+    t_last = std::max(t_last, sorted_attitudes.back()->t);
+  }
+  validate_samples(samples, t_first, t_last);
 
-  WindowedBatch solver(gyro, trackers, options, sorted.front()->t, sorted.back()->t);
+  WindowedBatch solver(gyro, trackers, options, t_first, t_last);
   BatchResult result;
   const auto take = [&] {
     BatchChunk c = solver.take_final();
@@ -606,9 +713,24 @@ BatchResult solve_batch(const GyroModel& gyro, std::span<const StarTracker> trac
                                      [](double t, const auto* e) { return t < e->t; });
     const std::span<const StarExposure* const> part(sorted.data() + (lo - sorted.begin()),
                                                     static_cast<std::size_t>(hi - lo));
+    const auto alo = std::lower_bound(sorted_attitudes.begin(), sorted_attitudes.end(), win.start,
+                                      [](const auto* a, double t) { return a->t < t; });
+    const auto ahi = std::upper_bound(sorted_attitudes.begin(), sorted_attitudes.end(), win.end,
+                                      [](double t, const auto* a) { return t < a->t; });
+    const std::span<const TrackerAttitude* const> apart(sorted_attitudes.data() + (alo - sorted_attitudes.begin()),
+                                                        static_cast<std::size_t>(ahi - alo));
+    double t0 = HUGE_VAL, t1 = -HUGE_VAL;
+    if (!part.empty()) {
+      t0 = part.front()->t;
+      t1 = part.back()->t;
+    }
+    if (!apart.empty()) {
+      t0 = std::min(t0, apart.front()->t);
+      t1 = std::max(t1, apart.back()->t);
+    }
     const std::span<const GyroSample> range =
-        part.empty() ? std::span<const GyroSample>() : sample_range(samples, part.front()->t, part.back()->t);
-    solver.impl_->solve(range, part);
+        part.empty() && apart.empty() ? std::span<const GyroSample>() : sample_range(samples, t0, t1);
+    solver.impl_->solve(range, part, apart);
     take();
   }
   std::vector<BatchEpoch> epochs = std::move(result.epochs);

@@ -23,14 +23,24 @@ struct PreparedStar {
   StarObservation observation() const { return StarObservation{obs->b_S, obs->r_I, sigma, {}}; }
 };
 
+/// One tracker attitude solution (validated before; in the caller's span, which outlives the solve).
+struct PreparedAttitude {
+  std::size_t epoch = 0;       // index into PreparedData::t (window-local)
+  std::size_t tracker = 0;
+  std::size_t index = 0;       // rank among the attitudes of this tracker at this time (EditRecord::index)
+  const TrackerAttitude* m = nullptr;
+};
+
 /// The data of one window: epochs in increasing time, stars grouped by epoch, and the bias block
 /// of every epoch. Bias block j holds epochs [segment_begin[j], segment_begin[j+1]): one block per
 /// epoch (random walk, bias_segment_seconds = 0), one per segment, or one in all (constant).
 struct PreparedData {
-  std::vector<double> t;                       // distinct exposure times [s]
+  std::vector<double> t;                       // distinct measurement times [s] (stars and attitudes)
   std::vector<Quaternion> q_B_S;               // the mounting of every tracker
   std::vector<PreparedStar> stars;             // sorted by epoch
   std::vector<std::size_t> star_begin;         // stars of epoch k: [star_begin[k], star_begin[k+1])
+  std::vector<PreparedAttitude> attitudes;     // sorted by epoch
+  std::vector<std::size_t> attitude_begin;     // attitudes of epoch k: [attitude_begin[k], attitude_begin[k+1])
   std::vector<std::size_t> segment;            // bias block of epoch k (size N)
   std::vector<std::size_t> segment_begin;      // first epoch of each bias block (segment_begin[0] = 0)
   CalibrationLayout calibration;               // empty unless calibrating
@@ -45,13 +55,13 @@ struct InitialGuess {
 };
 
 /// Initialization of one window (solver.cpp). `exposures` are the window's exposures in time
-/// order (valid trackers); `prior`, if given, starts the MEKF pass at the window's first epoch.
+/// order (valid trackers), `attitudes` likewise; `prior`, if given, starts the MEKF pass at the window's first epoch.
 /// Never throws for bad data: epochs that cannot be initialized are propagated with the gyro from
 /// their neighbours.
 InitialGuess initialize(const GyroModel& gyro, std::span<const StarTracker> trackers,
                         std::span<const GyroSample> samples, std::span<const StarExposure* const> exposures,
-                        const PreparedData& data, const BatchOptions& options, double bias_sigma,
-                        const AttitudePrior* prior);
+                        std::span<const TrackerAttitude* const> attitudes, const PreparedData& data,
+                        const BatchOptions& options, double bias_sigma, const AttitudePrior* prior);
 
 /// Solves one window (solver_window.cpp): passes, editing, covariance. result.epochs/cross/edits
 /// and the statistics are filled; timings.assembly/solve/covariance are accumulated.

@@ -82,9 +82,11 @@ class WindowSolver {
     delta_S_.assign(trackers, Eigen::Vector3d::Zero());
     delta_L_.assign(trackers, 0.0);
     stars_.resize(data.stars.size());
+    attitudes_.resize(data.attitudes.size());
     build_star_costs();
-    active_.assign(data.stars.size(), 1);
-    edit_pass_.assign(data.stars.size(), 0);
+    // active_ and edit_pass_ run over the stars, then the tracker attitudes (one editing pool).
+    active_.assign(data.stars.size() + data.attitudes.size(), 1);
+    edit_pass_.assign(data.stars.size() + data.attitudes.size(), 0);
     const std::size_t intervals = N > 0 ? N - 1 : 0;
     if (cal_gyro_) {
       cpre_.resize(intervals);
@@ -163,6 +165,17 @@ class WindowSolver {
         stars_[i] = std::make_unique<StarCost>(q_B_S, s.observation());
       }
     }
+    // Tracker attitudes: the same rule (no autodiff twin: their checks are the analytic Jacobians
+    // against numeric differentiation, tests/estimation/test_batch_attitude_residuals.cpp).
+    for (std::size_t i = 0; i < data_.attitudes.size(); ++i) {
+      const PreparedAttitude& a = data_.attitudes[i];
+      const Quaternion& q_B_S = data_.q_B_S[a.tracker];
+      if (cal_star_) {
+        attitudes_[i] = std::make_unique<CalibratedTrackerAttitudeCost>(q_B_S, *a.m, omega[a.epoch]);
+      } else {
+        attitudes_[i] = std::make_unique<TrackerAttitudeCost>(q_B_S, *a.m);
+      }
+    }
   }
   // Before the next pass: the latency model's rates at the current k and bias.
   void refresh_star_rates() {
@@ -185,6 +198,27 @@ class WindowSolver {
     const double* params[] = {q_[s.epoch].data(), delta_S_[s.tracker].data(), &delta_L_[s.tracker]};
     return stars_[i]->Evaluate(params, r.data(), jacobians);
   }
+  std::vector<double*> attitude_blocks(std::size_t i) {
+    const PreparedAttitude& a = data_.attitudes[i];
+    if (!cal_star_) return {q_[a.epoch].data()};
+    return {q_[a.epoch].data(), delta_S_[a.tracker].data(), &delta_L_[a.tracker]};
+  }
+  // The whitened residual of tracker attitude i (3).
+  bool evaluate_attitude(std::size_t i, Eigen::Vector3d& r, double** jacobians) const {
+    const PreparedAttitude& a = data_.attitudes[i];
+    const double* params[] = {q_[a.epoch].data(), delta_S_[a.tracker].data(), &delta_L_[a.tracker]};
+    return attitudes_[i]->Evaluate(params, r.data(), jacobians);
+  }
+  // The unwhitened residual of tracker attitude i in S [rad] (EditRecord::residual).
+  Eigen::Vector3d attitude_residual(std::size_t i) const {
+    const PreparedAttitude& a = data_.attitudes[i];
+    const Quaternion q = Quaternion::from_xyzw(q_[a.epoch][0], q_[a.epoch][1], q_[a.epoch][2], q_[a.epoch][3]).normalized();
+    Eigen::Vector3d r;
+    evaluate_attitude(i, r, nullptr);
+    if (!cal_star_) return tracker_attitude_residual(q, data_.q_B_S[a.tracker], *a.m).y;
+    // The cost's whitening undone: L is lower triangular and invertible.
+    return TrackerAttitudeCost(data_.q_B_S[a.tracker], *a.m).sqrt_info().triangularView<Eigen::Lower>().solve(r);
+  }
 
   // Re-preintegrates every interval whose first-order bias (and gyro-error) correction has grown
   // beyond the threshold; returns how many.
@@ -206,13 +240,20 @@ class WindowSolver {
     return count;
   }
 
-  // ρ = |r|/√2 of every star at the current attitudes (and calibration).
+  // ρ = per-axis RMS of the whitened residual of every star (|r|/√2), then of every tracker
+  // attitude (|r|/√3), at the current attitudes (and calibration): both are 1 on average for a
+  // consistent model, so they share one editing pool.
   std::vector<double> normalized_residuals() const {
-    std::vector<double> rho(stars_.size());
+    std::vector<double> rho(stars_.size() + attitudes_.size());
     for (std::size_t i = 0; i < stars_.size(); ++i) {
       Eigen::Vector2d r;
       if (!evaluate_star(i, r, nullptr)) r.setConstant(std::numeric_limits<double>::max());
       rho[i] = r.norm() / std::sqrt(2.0);
+    }
+    for (std::size_t i = 0; i < attitudes_.size(); ++i) {
+      Eigen::Vector3d r;
+      if (!evaluate_attitude(i, r, nullptr)) r.setConstant(std::numeric_limits<double>::max());
+      rho[stars_.size() + i] = r.norm() / std::sqrt(3.0);
     }
     return rho;
   }
@@ -287,6 +328,9 @@ class WindowSolver {
     for (std::size_t i = 0; i < stars_.size(); ++i) {
       if (active_[i]) problem.AddResidualBlock(stars_[i].get(), loss_.get(), star_blocks(i));
     }
+    for (std::size_t i = 0; i < attitudes_.size(); ++i) {
+      if (active_[stars_.size() + i]) problem.AddResidualBlock(attitudes_[i].get(), loss_.get(), attitude_blocks(i));
+    }
     result.timings.assembly += seconds_since(t0);
 
     const auto t1 = Clock::now();
@@ -357,8 +401,15 @@ class WindowSolver {
   const std::vector<Eigen::Vector3d>& b() const { return b_; }
   const std::vector<char>& active() const { return active_; }
   const std::vector<int>& edit_pass() const { return edit_pass_; }
-  // IRLS weight ρ′(|r|²) of a star residual r (1 without a robust loss).
-  double star_weight(const Eigen::Vector2d& r) const;
+  // IRLS weight ρ′(|r|²) of a star or attitude residual with |r|² = s (1 without a robust loss).
+  double loss_weight(double s) const;
+  std::size_t star_count() const { return stars_.size(); }
+  Eigen::Vector3d final_attitude_residual(std::size_t i) const { return attitude_residual(i); }
+  Eigen::Vector2d final_star_residual(std::size_t i) const {
+    Eigen::Vector2d r;
+    if (!evaluate_star(i, r, nullptr)) r.setZero();
+    return r * data_.stars[i].sigma;
+  }
 
  private:
   const GyroModel& gyro_;
@@ -370,6 +421,7 @@ class WindowSolver {
   std::vector<Eigen::Vector4d> q_;
   std::vector<Eigen::Vector3d> b_;
   std::vector<std::unique_ptr<ceres::CostFunction>> stars_;
+  std::vector<std::unique_ptr<ceres::CostFunction>> attitudes_;
   std::vector<char> active_;
   std::vector<int> edit_pass_;
   std::vector<PreintegratedRotation> pre_;
@@ -439,13 +491,34 @@ void WindowSolver::covariance(std::vector<BatchEpoch>& epochs, std::vector<Matri
     Eigen::Matrix<double, 2, 1> J_L;
     double* jac[] = {J.data(), J_S.data(), J_L.data()};
     if (!evaluate_star(i, r, jac)) continue;
-    const double w = star_weight(r);
+    const double w = loss_weight(r.squaredNorm());
     const Eigen::Matrix<double, 2, 3> Jt = tangent<2>(J, q_[k]);
     info.star[k] += w * Jt.transpose() * Jt;
     if (n == 0 || !cal_star_) continue;
     Eigen::Matrix<double, 2, Eigen::Dynamic> Jc = Eigen::Matrix<double, 2, Eigen::Dynamic>::Zero(2, n);
     if (const auto o = layout.alignment(s.tracker)) Jc.middleCols<3>(*o) = J_S;
     if (const auto o = layout.latency(s.tracker)) Jc.col(*o) = J_L;
+    B.middleRows<3>(theta_row(k)) += w * Jt.transpose() * Jc;
+    C += w * Jc.transpose() * Jc;
+  }
+  // Tracker attitudes: 3-row factors on their epoch's attitude (and on c), like the stars.
+  for (std::size_t i = 0; i < attitudes_.size(); ++i) {
+    if (!active_[stars_.size() + i]) continue;
+    const PreparedAttitude& a = data_.attitudes[i];
+    const std::size_t k = a.epoch;
+    Eigen::Vector3d r;
+    RowMajor34 J;
+    RowMajor33 J_S;
+    Eigen::Vector3d J_L;
+    double* jac[] = {J.data(), J_S.data(), J_L.data()};
+    if (!evaluate_attitude(i, r, jac)) continue;
+    const double w = loss_weight(r.squaredNorm());
+    const Eigen::Matrix3d Jt = tangent<3>(J, q_[k]);
+    info.star[k] += w * Jt.transpose() * Jt;
+    if (n == 0 || !cal_star_) continue;
+    Eigen::Matrix<double, 3, Eigen::Dynamic> Jc = Eigen::Matrix<double, 3, Eigen::Dynamic>::Zero(3, n);
+    if (const auto o = layout.alignment(a.tracker)) Jc.middleCols<3>(*o) = J_S;
+    if (const auto o = layout.latency(a.tracker)) Jc.col(*o) = J_L;
     B.middleRows<3>(theta_row(k)) += w * Jt.transpose() * Jc;
     C += w * Jc.transpose() * Jc;
   }
@@ -590,10 +663,10 @@ CalibrationEstimate WindowSolver::eliminate_calibration(const SegmentedChainInfo
   return e;
 }
 
-double WindowSolver::star_weight(const Eigen::Vector2d& r) const {
+double WindowSolver::loss_weight(double s) const {
   if (!loss_) return 1.0;
   double rho[3];
-  loss_->Evaluate(r.squaredNorm(), rho);
+  loss_->Evaluate(s, rho);
   return rho[1];
 }
 
@@ -658,7 +731,31 @@ void solve_window(const GyroModel& gyro, std::span<const GyroSample> samples, co
   const std::vector<double> rho = solver.normalized_residuals();
   double sum = 0.0;
   std::size_t used = 0;
-  for (std::size_t i = 0; i < rho.size(); ++i) {
+  const std::size_t S = solver.star_count();
+  double att_sum = 0.0;
+  std::size_t att_used = 0;
+  for (std::size_t i = S; i < rho.size(); ++i) {
+    if (solver.active()[i]) {
+      att_sum += rho[i] * rho[i];
+      ++att_used;
+      continue;
+    }
+    const PreparedAttitude& a = data.attitudes[i - S];
+    EditRecord e;
+    e.t = data.t[a.epoch];
+    e.tracker = a.tracker;
+    e.index = a.index;
+    e.normalized_residual = rho[i];
+    e.pass = solver.edit_pass()[i];
+    e.reason = EditReason::sigma_edit;
+    e.kind = EditedMeasurement::tracker_attitude;
+    e.residual = solver.final_attitude_residual(i - S);
+    e.dof = 3;
+    result.edits.push_back(std::move(e));
+  }
+  result.attitudes_used = att_used;
+  result.attitude_rms = att_used > 0 ? std::sqrt(att_sum / static_cast<double>(att_used)) : 0.0;
+  for (std::size_t i = 0; i < S; ++i) {
     if (solver.active()[i]) {
       sum += rho[i] * rho[i];
       ++used;
@@ -672,6 +769,7 @@ void solve_window(const GyroModel& gyro, std::span<const GyroSample> samples, co
       e.normalized_residual = rho[i];
       e.pass = solver.edit_pass()[i];
       e.reason = EditReason::sigma_edit;
+      e.residual.head<2>() = solver.final_star_residual(i);
       result.edits.push_back(std::move(e));
     }
   }

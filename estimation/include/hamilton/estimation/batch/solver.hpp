@@ -12,19 +12,22 @@
 //   * gyro bias in the BODY frame: ω̂_B = R_B_G ω_G − b̂_B; gyro samples are mean rates over
 //     (t_previous, t]; the first sample of a record only marks where the data starts;
 //   * star model b_S = transform(q_I_B ⊗ q_B_S, r_I) + tangent-plane noise, σ per star
-//     (StarObservation::sigma, or the tracker's default where it is 0).
+//     (StarObservation::sigma, or the tracker's default where it is 0);
+//   * tracker attitude solutions (TrackerAttitude, measurements.hpp): q_I_S = q_I_B ⊗ q_B_S ⊗ Exp(v_S),
+//     v_S ~ N(0, cov_S), through models.hpp's tracker_attitude_residual (sign of q_I_S irrelevant).
 //
 // The problem (docs/batch.md has the derivation and the choices):
-//   * one epoch per distinct exposure time (exposures of several trackers at the same time form
-//     one epoch), with an attitude block on BodyQuaternionManifold;
+//   * one epoch per distinct measurement time (star exposures and tracker attitudes of any
+//     trackers at the same time form one epoch), with an attitude block on BodyQuaternionManifold;
 //   * one GyroIntervalCost per interval between consecutive epochs (Forster preintegration with a
 //     first-order bias correction; re-preintegrated when |J_b (b − b̄)| exceeds
 //     BatchOptions::repreintegration_threshold);
 //   * bias: one constant block, or a random walk (a block per epoch, or per segment of
 //     bias_segment_seconds) with BiasRandomWalkCost between neighbours; always a BiasPriorCost on
 //     the first (or only) bias block;
-//   * one StarCost per star, optionally under a robust loss, with GMAT-style σ-editing in an
-//     outer loop;
+//   * one StarCost per star and one TrackerAttitudeCost per tracker attitude (3 residuals whitened
+//     with cov_S^{-1/2}), under the same robust loss, with GMAT-style σ-editing of both in one outer
+//     loop;
 //   * initialization from an MEKF forward pass (default) or from per-epoch QUEST chained by the
 //     gyro;
 //   * covariance of [δθ; δb] at every epoch in O(N) by Gaussian elimination along time of the
@@ -196,15 +199,32 @@ enum class EditReason {
   invalid,     ///< unusable data (non-unit or non-finite vectors, σ ≤ 0): never used
 };
 
-/// One star left out of the final solution.
+/// Which kind of measurement an EditRecord is about.
+enum class EditedMeasurement {
+  star,              ///< one star of a StarExposure
+  tracker_attitude,  ///< one TrackerAttitude
+};
+
+/// One star or tracker attitude left out of the final solution. A measurement is identified by
+/// (kind, t, tracker, index); every measurement without a record was used.
 struct EditRecord {
-  double t = 0.0;                   ///< exposure time [s]
+  double t = 0.0;                   ///< exposure / attitude time [s]
   std::size_t tracker = 0;          ///< tracker index
-  std::size_t index = 0;            ///< index of the star in its exposure
-  std::string star_id;              ///< catalog identifier (may be empty)
-  double normalized_residual = 0.0; ///< ρ = |r|/√2 at the final solution (σ units; 0 if invalid)
+  /// Star: index of the star in its exposure. Tracker attitude: its rank among the attitudes of the
+  /// same tracker at the same t, in input order (0 for the usual one per tracker and time).
+  std::size_t index = 0;
+  std::string star_id;              ///< catalog identifier (may be empty; empty for attitudes)
+  /// ρ at the final solution: the per-axis RMS of the whitened residual, |r|/√2 for a star,
+  /// |r|/√3 for a tracker attitude (σ units; 0 if invalid).
+  double normalized_residual = 0.0;
   int pass = 0;                     ///< editing pass from which on it was left out (1-based; 0 if invalid)
   EditReason reason = EditReason::sigma_edit;
+  EditedMeasurement kind = EditedMeasurement::star;
+  /// The residual at the final solution, unwhitened [rad], first `dof` entries used: a star's
+  /// tangent-plane y (StarResidual::y, dof 2), a tracker attitude's rotation vector in S
+  /// (TrackerAttitudeResidual::y with the calibration if estimated, dof 3). Zero if invalid.
+  Eigen::Vector3d residual = Eigen::Vector3d::Zero();
+  int dof = 2;
 };
 
 /// Wall-clock time spent in each stage [s].
@@ -218,14 +238,16 @@ struct BatchTimings {
 
 /// The result of solve_batch.
 struct BatchResult {
-  /// One estimate per distinct exposure time, in time order.
+  /// One estimate per distinct measurement time (star exposures and tracker attitudes), in time order.
   std::vector<BatchEpoch> epochs;
   /// cross[k] = Cov([δθ_k; δb_k], [δθ_{k+1}; δb_{k+1}]) (6×6), k = 0 … N−2: the joint
   /// (block-tridiagonal) posterior used by batch_at_gyro. With windows, inside an overlap it is the
   /// same weighted mean of the windows' entries as the estimates (an approximation: the exact joint
   /// across windows is not formed); zero if no window holds both epochs.
   std::vector<Matrix6d> cross;
-  /// Every star left out of the final solution (σ-edited or invalid), in time order.
+  /// Every star and tracker attitude left out of the final solution (σ-edited or invalid), in time
+  /// order. A program that logs residuals evaluates the kept ones at the epochs' estimates with
+  /// star_residual / tracker_attitude_residual (models.hpp); the edited ones carry theirs.
   std::vector<EditRecord> edits;
   BiasModel bias_model = BiasModel::random_walk;  ///< the model used
   double bias_segment_seconds = 0.0;    ///< the bias segment length used (0: a bias block per epoch)
@@ -235,6 +257,8 @@ struct BatchResult {
   double final_cost = 0.0;              ///< Ceres cost ½ Σ ρ(|r|²) at the end (sum over windows)
   std::size_t stars_used = 0;           ///< star residuals in the final solution(s)
   double star_rms = 0.0;                ///< RMS of ρ over the stars used (≈ 1 for a consistent model)
+  std::size_t attitudes_used = 0;       ///< tracker-attitude residuals in the final solution(s)
+  double attitude_rms = 0.0;            ///< RMS of ρ = |r|/√3 over the attitudes used (≈ 1 if consistent)
   std::size_t windows = 1;              ///< number of windows solved
   /// With BatchOptions::calibration: the estimated corrections c and their joint posterior
   /// covariance, computed from the same Gauss–Newton information as the epochs' (the calibration
@@ -261,6 +285,17 @@ BatchResult solve_batch(const GyroModel& gyro, std::span<const StarTracker> trac
                         std::span<const GyroSample> samples, std::span<const StarExposure> exposures,
                         const BatchOptions& options = {});
 
+/// solve_batch over star exposures and tracker attitude solutions together (either may be empty,
+/// not both; a tracker may give both at the same time). The epochs are the distinct times of both
+/// kinds; the gyro must cover all of them. Each attitude is checked (BatchError): finite t, tracker
+/// index valid, q_I_S unit (within 1e-6), cov_S finite, symmetric (1e-9 relative) and positive
+/// definite. With the calibration groups alignment / latency an attitude's residual models its
+/// tracker's δ_S and dL (CalibratedTrackerAttitudeCost). `options` is not defaulted here, so that
+/// a call with `{}` as its fifth argument stays the stars-only one.
+BatchResult solve_batch(const GyroModel& gyro, std::span<const StarTracker> trackers,
+                        std::span<const GyroSample> samples, std::span<const StarExposure> exposures,
+                        std::span<const TrackerAttitude> attitudes, const BatchOptions& options);
+
 /// One window of the batch: the exposures with start ≤ t ≤ end [s] are solved together.
 struct BatchWindow {
   double start = 0.0;
@@ -284,7 +319,7 @@ struct BatchChunk {
   /// in time, which may be in the next chunk (same size as epochs); zero for the last epoch of all
   /// data and where no window holds both.
   std::vector<Matrix6d> cross_next;
-  /// The stars left out of the final solution at these epochs' times, in time order.
+  /// The stars and tracker attitudes left out of the final solution at these epochs' times, in time order.
   std::vector<EditRecord> edits;
 };
 
@@ -316,7 +351,9 @@ class WindowedBatch {
   /// them: a sample at or before the first and one at or after the last. A window without exposures
   /// is skipped. Throws BatchError for invalid data (the rules of solve_batch, per window) or when
   /// every window has been solved.
-  void solve_next(std::span<const GyroSample> samples, std::span<const StarExposure> exposures);
+  /// `attitudes` (any order): as `exposures`, for tracker attitude solutions (solve_batch's rules).
+  void solve_next(std::span<const GyroSample> samples, std::span<const StarExposure> exposures,
+                  std::span<const TrackerAttitude> attitudes = {});
 
   /// The estimates made final by the windows solved so far and not taken yet (moved out).
   BatchChunk take_final();
@@ -327,7 +364,8 @@ class WindowedBatch {
 
  private:
   friend BatchResult solve_batch(const GyroModel&, std::span<const StarTracker>, std::span<const GyroSample>,
-                                 std::span<const StarExposure>, const BatchOptions&);
+                                 std::span<const StarExposure>, std::span<const TrackerAttitude>,
+                                 const BatchOptions&);
   struct Impl;
   std::unique_ptr<Impl> impl_;
 };
