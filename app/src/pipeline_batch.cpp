@@ -42,9 +42,10 @@ const char* stage_name(batch::BatchProgress::Stage s) {
 struct RecordScan {
   std::size_t gyro_samples = 0;
   double gyro_first = 0.0, gyro_last = 0.0;
-  std::size_t exposures = 0;
-  // The exposures the batch uses (inside the gyro record, not excluded as faulty).
-  std::size_t used_exposures = 0, used_stars = 0;
+  std::size_t exposures = 0, attitudes = 0;
+  // The exposures the batch uses (inside the gyro record, not excluded as faulty), and the tracker
+  // attitudes inside the gyro record (the fault monitor screens star exposures only).
+  std::size_t used_exposures = 0, used_stars = 0, used_attitudes = 0;
   double t_first = 0.0, t_last = 0.0;
   // Position in the gyro record → the repaired sample; position in the exposure stream → the fault.
   std::vector<std::pair<std::size_t, GyroSample>> repairs;
@@ -74,10 +75,18 @@ RecordScan scan_record(const io::DatasetInfo& info, const FilterInputs& in, cons
       return;
     }
     if (s.gyro_samples == 0 || e.t < s.gyro_first || e.t > latest) return;
-    if (s.used_exposures == 0) s.t_first = e.t;
+    if (s.used_exposures == 0 && s.used_attitudes == 0) s.t_first = e.t;
+    s.t_first = std::min(s.t_first, e.t);
     s.t_last = std::max(s.t_last, e.t);
     ++s.used_exposures;
     s.used_stars += e.stars.size();
+  };
+  // An attitude goes in before the gyro sample whose interval contains it, like an exposure, and is
+  // inside the record when its time is at most the latest sample read by the end.
+  std::vector<double> attitude_times;
+  const auto on_attitude = [&](const TrackerAttitude& a) {
+    ++s.attitudes;
+    attitude_times.push_back(a.t);
   };
   const auto drain = [&] {
     for (ScreenedItem& item : monitor->take_output()) {
@@ -98,8 +107,11 @@ RecordScan scan_record(const io::DatasetInfo& info, const FilterInputs& in, cons
   };
   const FilterInputs::GyroSource next_gyro = in.open_gyro();
   const FilterInputs::ExposureSource next_exposure = in.open_exposures();
+  const FilterInputs::AttitudeSource next_attitude = open_attitudes(in);
   StarExposure exposure;
   bool have_exposure = next_exposure(exposure);
+  TrackerAttitude attitude;
+  bool have_attitude = next_attitude(attitude);
   GyroSample g;
   const char* stage = monitor ? "batch: screening for sensor faults" : "batch: reading the record";
   while (next_gyro(g)) {
@@ -109,6 +121,10 @@ RecordScan scan_record(const io::DatasetInfo& info, const FilterInputs& in, cons
     while (have_exposure && exposure.t <= g.t) {
       add_exposure(exposure);
       have_exposure = next_exposure(exposure);
+    }
+    while (have_attitude && attitude.t <= g.t) {
+      on_attitude(attitude);
+      have_attitude = next_attitude(attitude);
     }
     if (monitor) {
       monitor->add_gyro(g);
@@ -128,21 +144,34 @@ RecordScan scan_record(const io::DatasetInfo& info, const FilterInputs& in, cons
     add_exposure(exposure);
     have_exposure = next_exposure(exposure);
   }
+  while (have_attitude) {
+    on_attitude(attitude);
+    have_attitude = next_attitude(attitude);
+  }
   if (monitor) {
     monitor->finish();
     drain();
     s.faults = monitor->events();
   }
+  for (const double t : attitude_times) {
+    if (s.gyro_samples == 0 || t < s.gyro_first || t > latest) continue;
+    if (s.used_exposures == 0 && s.used_attitudes == 0) s.t_first = t;
+    s.t_first = std::min(s.t_first, t);
+    s.t_last = std::max(s.t_last, t);
+    ++s.used_attitudes;
+  }
   if (s.gyro_samples < 2) throw std::invalid_argument("the gyro record has fewer than two samples");
-  if (s.exposures == 0) throw std::invalid_argument("the dataset has no star exposures");
-  if (s.used_exposures == 0) {
-    if (s.excluded.size() == s.exposures) {
+  if (s.exposures == 0 && s.attitudes == 0) throw std::invalid_argument(kNoMeasurements);
+  if (s.used_exposures == 0 && s.used_attitudes == 0) {
+    if (s.exposures > 0 && s.excluded.size() == s.exposures) {
       throw std::invalid_argument(
           fmt::format("every star exposure was excluded as faulty ({} fault events)", s.faults.size()));
     }
-    throw std::invalid_argument("no star exposure lies inside the gyro record");
+    throw std::invalid_argument("no star exposure or tracker attitude lies inside the gyro record");
   }
-  if (s.used_stars == 0) throw std::invalid_argument("the star exposures inside the gyro record contain no stars");
+  if (s.used_stars == 0 && s.used_attitudes == 0) {
+    throw std::invalid_argument("the star exposures inside the gyro record contain no stars");
+  }
   return s;
 }
 
@@ -150,13 +179,16 @@ RecordScan scan_record(const io::DatasetInfo& info, const FilterInputs& in, cons
 class WindowReader {
  public:
   WindowReader(const io::DatasetInfo& info, const FilterInputs& in, const EstimateOptions& options, RecordScan& scan)
-      : info_(info), options_(options), scan_(scan), next_gyro_(in.open_gyro()), next_exposure_(in.open_exposures()) {
+      : info_(info), options_(options), scan_(scan), next_gyro_(in.open_gyro()), next_exposure_(in.open_exposures()),
+        next_attitude_(open_attitudes(in)) {
     have_exposure_ = next_exposure_(exposure_);
+    have_attitude_ = next_attitude_(attitude_);
   }
 
-  // Reads on until the buffers hold every exposure up to `end` and a gyro sample at or after it.
+  // Reads on until the buffers hold every measurement up to `end` and a gyro sample at or after it.
   void read_to(double end) {
     while (have_exposure_ && exposure_.t <= end) take_exposure();
+    while (have_attitude_ && attitude_.t <= end) take_attitude();
     while (!gyro_done_ && (gyro_.empty() || gyro_.back().t < end)) {
       GyroSample g;
       if (!next_gyro_(g)) {
@@ -170,12 +202,14 @@ class WindowReader {
   }
   void read_all() {
     while (have_exposure_) take_exposure();
+    while (have_attitude_) take_attitude();
   }
 
   // Drops the exposures before `t` and the gyro samples before the last one at or before
   // `gyro_t` (≤ t).
   void forget_before(double t, double gyro_t) {
     std::erase_if(exposures_, [t](const StarExposure& e) { return e.t < t; });
+    std::erase_if(attitudes_, [t](const TrackerAttitude& a) { return a.t < t; });
     const auto keep =
         std::upper_bound(gyro_.begin(), gyro_.end(), gyro_t, [](double x, const GyroSample& g) { return x < g.t; });
     if (keep != gyro_.begin()) gyro_.erase(gyro_.begin(), std::prev(keep));
@@ -183,11 +217,13 @@ class WindowReader {
 
   const std::vector<GyroSample>& gyro() const { return gyro_; }
   const std::vector<StarExposure>& exposures() const { return exposures_; }
+  const std::vector<TrackerAttitude>& attitudes() const { return attitudes_; }
   // The log entries of the exposures left out as a whole (excluded as faulty, outside the gyro
   // record), in file order, until taken.
   std::vector<StarVerdict>& left_out() { return left_out_; }
   std::size_t stars_excluded() const { return stars_excluded_; }
   std::size_t stars_outside() const { return stars_outside_; }
+  std::size_t attitudes_outside() const { return attitudes_outside_; }
 
  private:
   void take_exposure() {
@@ -207,6 +243,23 @@ class WindowReader {
     }
     have_exposure_ = next_exposure_(exposure_);
   }
+  void take_attitude() {
+    if (attitude_.t < scan_.gyro_first || attitude_.t > scan_.gyro_last) {
+      ++attitudes_outside_;
+      if (options_.collect_residuals) {
+        StarVerdict v;
+        v.t = attitude_.t;
+        v.tracker = attitude_.tracker;
+        v.attitude = true;
+        v.rejected = true;
+        v.verdict = "outside gyro record";
+        left_out_.push_back(std::move(v));
+      }
+    } else {
+      attitudes_.push_back(attitude_);
+    }
+    have_attitude_ = next_attitude_(attitude_);
+  }
   void append(std::vector<StarVerdict> verdicts) {
     for (StarVerdict& v : verdicts) left_out_.push_back(std::move(v));
   }
@@ -216,14 +269,18 @@ class WindowReader {
   RecordScan& scan_;
   FilterInputs::GyroSource next_gyro_;
   FilterInputs::ExposureSource next_exposure_;
+  FilterInputs::AttitudeSource next_attitude_;
   StarExposure exposure_;
   bool have_exposure_ = false;
+  TrackerAttitude attitude_;
+  bool have_attitude_ = false;
   bool gyro_done_ = false;
   std::size_t gyro_index_ = 0, exposure_index_ = 0, repair_ = 0, excluded_ = 0;
   std::vector<GyroSample> gyro_;
   std::vector<StarExposure> exposures_;
+  std::vector<TrackerAttitude> attitudes_;
   std::vector<StarVerdict> left_out_;
-  std::size_t stars_excluded_ = 0, stars_outside_ = 0;
+  std::size_t stars_excluded_ = 0, stars_outside_ = 0, attitudes_outside_ = 0;
 };
 
 // Passes the final estimates on: rows, the residual of every star at the solution (the solver
@@ -241,8 +298,10 @@ class ChunkWriter {
   void write(const batch::BatchChunk& chunk, double until, WindowReader& data) {
     epochs_ += chunk.epochs.size();
     write_rows(chunk, data.gyro());
-    std::map<std::tuple<double, std::size_t, std::size_t>, const batch::EditRecord*> edit_of;
-    for (const batch::EditRecord& e : chunk.edits) edit_of[{e.t, e.tracker, e.index}] = &e;
+    std::map<std::tuple<double, std::size_t, std::size_t>, const batch::EditRecord*> edit_of, attitude_edit_of;
+    for (const batch::EditRecord& e : chunk.edits) {
+      (e.kind == batch::EditedMeasurement::star ? edit_of : attitude_edit_of)[{e.t, e.tracker, e.index}] = &e;
+    }
     std::vector<StarVerdict> log;
     std::size_t k = 0, stars = 0;
     for (const StarExposure& e : data.exposures()) {
@@ -255,6 +314,16 @@ class ChunkWriter {
     // Counted once per star, as the map's keys are.
     result_.stars_rejected += edit_of.size();
     result_.stars_used += stars - std::min(stars, edit_of.size());
+    // Tracker attitudes: the rank among those of the same tracker and time is the edit's index.
+    k = 0;
+    std::map<std::pair<double, std::size_t>, std::size_t> rank;
+    for (const TrackerAttitude& a : data.attitudes()) {
+      if (a.t >= until) break;
+      const std::size_t index = rank[{a.t, a.tracker}]++;
+      while (k + 1 < chunk.epochs.size() && chunk.epochs[k].t < a.t) ++k;
+      if (chunk.epochs.empty() || chunk.epochs[k].t != a.t) continue;
+      attitude_verdict(a, index, chunk.epochs[k], data.gyro(), attitude_edit_of, log);
+    }
     if (!options_.collect_residuals) return;
     std::vector<StarVerdict>& left_out = data.left_out();
     const auto later = std::stable_partition(left_out.begin(), left_out.end(), [until](const StarVerdict& v) { return v.t < until; });
@@ -364,6 +433,46 @@ class ChunkWriter {
     }
   }
 
+  // A tracker attitude at the solution, with the shared model (the calibrated one when the tracker's
+  // alignment or latency was estimated): kept ones enter the fit test with NIS = yᵀ R⁻¹ y (3 dof).
+  void attitude_verdict(const TrackerAttitude& a, std::size_t index, const batch::BatchEpoch& epoch,
+                        const std::vector<GyroSample>& gyro,
+                        const std::map<std::tuple<double, std::size_t, std::size_t>, const batch::EditRecord*>& edit_of,
+                        std::vector<StarVerdict>& log) {
+    StarVerdict s;
+    s.t = a.t;
+    s.tracker = a.tracker;
+    s.index = index;
+    s.attitude = true;
+    const auto it = edit_of.find({a.t, a.tracker, index});
+    if (it != edit_of.end() && it->second->reason == batch::EditReason::invalid) {
+      ++result_.attitudes_rejected;
+      s.rejected = true;
+      s.verdict = "invalid";
+      if (options_.collect_residuals) log.push_back(std::move(s));
+      return;
+    }
+    const StarTracker& tracker = info_.trackers.at(a.tracker);
+    const Quaternion q_I_B = attitude_at_exposure(epoch, a.tracker, gyro);
+    const TrackerAttitudeResidual m =
+        tracker_attitude_residual(q_I_B, mounting_.empty() ? tracker.q_B_S : mounting_[a.tracker], a);
+    s.residual = m.y.head<2>();
+    s.residual_z = m.y.z();
+    s.nis = m.y.dot(m.R.ldlt().solve(m.y));
+    s.rejected = it != edit_of.end();
+    s.verdict = s.rejected ? "edited" : "accepted";
+    ++result_.fit.tested;
+    if (s.rejected) {
+      ++result_.fit.rejected;
+      ++result_.attitudes_rejected;
+    } else {
+      ++result_.fit.attitudes;
+      ++result_.attitudes_used;
+      result_.fit.chi2 += s.nis;
+    }
+    if (options_.collect_residuals) log.push_back(std::move(s));
+  }
+
   // The attitude at the exposure's true time: the epoch's, moved back by the estimated remaining
   // latency dL with the body rate of the gyro row that covers the epoch (the batch's latency model,
   // docs/batch.md).
@@ -434,7 +543,7 @@ EstimateResult run_batch(const io::DatasetInfo& info, const FilterInputs& in, co
   ChunkWriter writer(info, options, sink, result, o.bias_model, o.bias_segment_seconds);
   for (std::size_t w = 0; w < windows.size(); ++w) {
     data.read_to(windows[w].end);
-    solver.solve_next(data.gyro(), data.exposures());
+    solver.solve_next(data.gyro(), data.exposures(), data.attitudes());
     if (o.calibration.any()) writer.set_calibration(solver.summary().calibration);
     const double until = w + 1 < windows.size() ? windows[w + 1].start : std::numeric_limits<double>::infinity();
     if (w + 1 == windows.size()) data.read_all();
@@ -444,12 +553,17 @@ EstimateResult run_batch(const io::DatasetInfo& info, const FilterInputs& in, co
   if (writer.epochs() == 0) throw std::invalid_argument("the batch produced no estimate");
   const batch::BatchResult r = solver.summary();
   result.stars_rejected += data.stars_outside();
+  result.attitudes_rejected += data.attitudes_outside();
   result.distrust = assess_fit(result.fit);
   if (!r.converged) result.distrust.insert(result.distrust.begin(), "the batch solve did not converge: " + r.termination);
   result.solver_summary = fmt::format(
       "{} epochs, {} stars used, {} edited; {} LM iterations in {} passes, {} window{}, star RMS {:.3f}{}",
       writer.epochs(), result.stars_used, result.stars_rejected, r.iterations, r.passes, r.windows,
       r.windows == 1 ? "" : "s", r.star_rms, r.converged ? "" : fmt::format(" (NOT CONVERGED: {})", r.termination));
+  if (result.attitudes_used + result.attitudes_rejected > 0) {
+    result.solver_summary += fmt::format("; {} tracker attitudes used, {} edited or left out, attitude RMS {:.3f}",
+                                         result.attitudes_used, result.attitudes_rejected, r.attitude_rms);
+  }
   report_faults(result, std::move(scan.faults), data.stars_excluded());
   result.calibration = r.calibration;
   return result;
