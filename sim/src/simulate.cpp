@@ -6,6 +6,7 @@
 #include <hamilton/io/csv.hpp>
 #include <hamilton/sim/simulate.hpp>
 #include <hamilton/estimation/models.hpp>
+#include <hamilton/estimation/wahba.hpp>
 
 #include <erfa.h>
 #include <fmt/format.h>
@@ -303,6 +304,32 @@ Eigen::Vector3d random_in_cone(double half, std::mt19937_64& rng) {
 
 }  // namespace
 
+std::optional<TrackerAttitude> tracker_attitude_from_stars(const StarExposure& exposure, double default_sigma,
+                                                           const std::vector<std::size_t>& excluded) {
+  std::vector<VectorPair> pairs;
+  pairs.reserve(exposure.stars.size());
+  for (std::size_t i = 0; i < exposure.stars.size(); ++i) {
+    if (std::find(excluded.begin(), excluded.end(), i) != excluded.end()) continue;
+    const StarObservation& s = exposure.stars[i];
+    pairs.push_back(VectorPair{s.b_S, s.r_I, s.sigma > 0.0 ? s.sigma : default_sigma});
+  }
+  if (pairs.size() < 2) return std::nullopt;
+  try {
+    // S plays the body frame: QUEST's q_I_B is q_I_S, and its P_dtheta (Shuster & Oh's
+    // covariance at the estimated directions) is the covariance of q_true = q ⊗ Exp(δθ). The
+    // dataset's model q = q_true ⊗ Exp(v) has v = −δθ to first order: the same covariance.
+    const WahbaSolution sol = quest(pairs);
+    TrackerAttitude a;
+    a.t = exposure.t;
+    a.tracker = exposure.tracker;
+    a.q_I_S = sol.q_I_B;
+    a.cov_S = 0.5 * (sol.P_dtheta + sol.P_dtheta.transpose());
+    return a;
+  } catch (const WahbaError&) {
+    return std::nullopt;  // degenerate geometry (e.g. two nearly coincident stars): no solution
+  }
+}
+
 SimulatedDataset simulate(const Scenario& sc, const sky::Catalog& catalog, std::uint64_t seed) {
   validate_scenario(sc);
   const sky::JulianDate jd0 = epoch_tt(sc.epoch);
@@ -433,6 +460,8 @@ SimulatedDataset simulate(const Scenario& sc, const sky::Catalog& catalog, std::
       exposure.tracker = slot.tracker;
       const double jd_single = jd.jd1 + jd.jd2;
       const double cos_fov = std::cos(tr.fov_half_angle);
+      const bool write_stars = tr.output != TrackerOutput::attitude;
+      std::vector<std::size_t> false_here;  // indices of this exposure's false stars
       for (const std::size_t idx : candidates) {
         if (exposure.stars.size() >= tr.max_stars) break;
         const sky::CatalogStar& cs = stars[idx];
@@ -457,17 +486,45 @@ SimulatedDataset simulate(const Scenario& sc, const sky::Catalog& catalog, std::
           const Eigen::Vector3d delta = tangent_basis(b_true) * Eigen::Vector2d(z1, z2);
           obs.b_S = rotate(Exp(delta), b_true).normalized();
         }
-        if (is_false) out.false_stars.push_back(FalseStar{out.exposures.size(), exposure.stars.size()});
+        if (is_false) false_here.push_back(exposure.stars.size());
         exposure.stars.push_back(std::move(obs));
       }
       rec.stars = exposure.stars.size();
       if (exposure.stars.empty()) {
         rec.status = ExposureStatus::no_stars;
       } else {
-        out.exposures.push_back(std::move(exposure));
+        if (tr.output != TrackerOutput::stars) {
+          if (std::optional<TrackerAttitude> a = tracker_attitude_from_stars(exposure, tr.sigma, false_here)) {
+            out.attitudes.push_back(*a);
+            rec.attitude = true;
+          }
+        }
+        if (write_stars) {
+          for (const std::size_t i : false_here) out.false_stars.push_back(FalseStar{out.exposures.size(), i});
+          out.exposures.push_back(std::move(exposure));
+        }
       }
     }
     out.schedule.push_back(rec);
+  }
+
+  // The declared default σ of an attitude-output tracker (dataset.json attitude_sigma, used for
+  // rows without their own): per axis, the median of the σ its solutions carry, a typical
+  // exposure's. Stars-only trackers declare none, so their dataset.json is as before.
+  for (std::size_t i = 0; i < sc.trackers.size(); ++i) {
+    if (sc.trackers[i].output == TrackerOutput::stars) continue;
+    Eigen::Vector3d median = Eigen::Vector3d::Zero();
+    for (Eigen::Index k = 0; k < 3; ++k) {
+      std::vector<double> v;
+      for (const TrackerAttitude& a : out.attitudes) {
+        if (a.tracker == i) v.push_back(std::sqrt(a.cov_S(k, k)));
+      }
+      if (v.empty()) break;
+      const auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
+      std::nth_element(v.begin(), mid, v.end());
+      median[k] = *mid;
+    }
+    if ((median.array() > 0.0).all()) info.trackers[i].attitude_sigma = median;
   }
   return out;
 }
@@ -526,9 +583,9 @@ const char* reason_name(ExposureStatus s) {
 }  // namespace
 
 void write_simulation(const std::filesystem::path& dir, const Scenario& scenario, const SimulatedDataset& data) {
-  if (data.exposures.empty()) {
-    throw std::invalid_argument("write_simulation: no exposure saw a star (all excluded or empty fields); "
-                                "a dataset needs at least one star observation");
+  if (data.exposures.empty() && data.attitudes.empty()) {
+    throw std::invalid_argument("write_simulation: no exposure gave a star or an attitude (all excluded, empty "
+                                "fields or too few stars); a dataset needs at least one tracker measurement");
   }
   std::filesystem::create_directories(dir);
   const std::vector<StarTracker>& trackers = data.info.trackers;
@@ -584,14 +641,24 @@ void write_simulation(const std::filesystem::path& dir, const Scenario& scenario
         none += r.status == ExposureStatus::no_stars;
       }
       for (const FalseStar& f : data.false_stars) nfalse += data.exposures[f.exposure].tracker == i;
-      per.push_back({{"id", trackers[i].id},
-                     {"exposures_scheduled", scheduled},
-                     {"exposures_with_stars", ok},
-                     {"sun_excluded", sun},
-                     {"earth_excluded", earth},
-                     {"no_stars", none},
-                     {"stars", nstars},
-                     {"false_stars", nfalse}});
+      nlohmann::ordered_json entry = {{"id", trackers[i].id},
+                                      {"exposures_scheduled", scheduled},
+                                      {"exposures_with_stars", ok},
+                                      {"sun_excluded", sun},
+                                      {"earth_excluded", earth},
+                                      {"no_stars", none},
+                                      {"stars", nstars},
+                                      {"false_stars", nfalse}};
+      // Only for trackers that output attitudes, so that stars-only runs keep their summary.
+      const TrackerOutput mode = i < scenario.trackers.size() ? scenario.trackers[i].output : TrackerOutput::stars;
+      if (mode != TrackerOutput::stars) {
+        std::size_t natt = 0;
+        for (const TrackerAttitude& a : data.attitudes) natt += a.tracker == i;
+        entry["output"] = mode == TrackerOutput::attitude ? "attitude" : "both";
+        entry["attitudes"] = natt;
+        entry["exposures_without_attitude"] = ok - natt;  // fewer than 2 true stars, or degenerate
+      }
+      per.push_back(std::move(entry));
     }
     j["star_trackers"] = per;
     summary_file.stream() << j.dump(2) << '\n';

@@ -127,6 +127,9 @@ void validate_scenario(const Scenario& s) {
     if (!(t.sun_exclusion >= 0.0 && t.sun_exclusion <= std::numbers::pi)) invalid(f + ".sun_exclusion", "must be in [0, 180] deg");
     if (!(t.earth_exclusion >= 0.0 && t.earth_exclusion <= std::numbers::pi)) invalid(f + ".earth_exclusion", "must be in [0, 180] deg");
     if (!(std::abs(t.latency) <= io::kMaxLatency)) invalid(f + ".latency", fmt::format("must be finite, within +-{} s", io::kMaxLatency));
+    if (t.output != TrackerOutput::stars && t.output != TrackerOutput::attitude && t.output != TrackerOutput::both) {
+      invalid(f + ".output", "must be stars, attitude or both");
+    }
     if (!(t.alignment_error.cwiseAbs().maxCoeff() <= kMaxAlignmentError)) {
       invalid(f + ".alignment_error", "must be finite, each component within +-3600 arcsec (1 deg)");
     }
@@ -374,6 +377,16 @@ Scenario make_calibration_weak() {
   return s;
 }
 
+Scenario make_attitude_output() {
+  // Trackers that solve their own attitude: the default scenario's geometry and gyro, both
+  // trackers in attitude mode (tracker_attitudes.csv, no stars.csv). With 6″ stars in a 10°
+  // field the solutions have about 1–2″ cross-boresight and 10–20″ about the boresight.
+  Scenario s = make_default();
+  s.name = "attitude-output";
+  for (TrackerSimulation& t : s.trackers) t.output = TrackerOutput::attitude;
+  return s;
+}
+
 constexpr Builtin kBuiltins[] = {
     {"default", "10 min LEO nadir pointing (dawn-dusk 500 km SSO), gyro 10 Hz, 2 trackers at 1 Hz; used by `hamilton demo`",
      make_default},
@@ -392,6 +405,10 @@ constexpr Builtin kBuiltins[] = {
     {"calibration-weak",
      "2 h slow spin (0.05 deg/s about z) in GEO, the calibration scenario's errors: K and latency mostly unobservable",
      make_calibration_weak},
+    {"attitude-output",
+     "the default scenario with both trackers outputting their own attitude (QUEST of their stars, with covariance) "
+     "instead of stars",
+     make_attitude_output},
 };
 
 const Builtin& find_builtin(std::string_view name) {
@@ -631,7 +648,7 @@ Scenario read_document(const Reader& r, const Node& doc) {
     const Node e = r.element(trackers, i);
     r.only(e, {"id", "q_body_sensor", "sigma_arcsec", "sigma_reference_magnitude", "fov_half_angle_deg", "max_magnitude",
                "max_stars", "rate_hz", "time_offset", "false_star_fraction", "sun_exclusion_deg", "earth_exclusion_deg",
-               "latency", "alignment_error_arcsec"});
+               "latency", "alignment_error_arcsec", "output"});
     TrackerSimulation t;
     const Node id = r.get(e, "id");
     t.id = r.string(id);
@@ -657,6 +674,18 @@ Scenario read_document(const Reader& r, const Node& doc) {
       if (!n->v->is_array() || n->v->size() != 3) r.fail(*n, "expected an array of 3 numbers");
       for (std::size_t k = 0; k < 3; ++k) {
         t.alignment_error[static_cast<Eigen::Index>(k)] = r.number_in(r.element(*n, k), -3600.0, 3600.0) * kArcsec;
+      }
+    }
+    if (const auto n = r.find(e, "output")) {
+      const std::string mode = r.string(*n);
+      if (mode == "stars") {
+        t.output = TrackerOutput::stars;
+      } else if (mode == "attitude") {
+        t.output = TrackerOutput::attitude;
+      } else if (mode == "both") {
+        t.output = TrackerOutput::both;
+      } else {
+        r.fail(*n, fmt::format("unknown output {} (stars, attitude, both)", internal::quote(mode)));
       }
     }
     s.trackers.push_back(std::move(t));
@@ -795,6 +824,9 @@ std::string format_scenario(const Scenario& s) {
     tj["earth_exclusion_deg"] = t.earth_exclusion / kDeg;
     if (t.latency != 0.0) tj["latency"] = t.latency;
     if (!(t.alignment_error.array() == 0.0).all()) tj["alignment_error_arcsec"] = vec_json(t.alignment_error / kArcsec);
+    // Only when not the default, so that stars-only scenarios print (and record) as before.
+    if (t.output == TrackerOutput::attitude) tj["output"] = "attitude";
+    if (t.output == TrackerOutput::both) tj["output"] = "both";
     trackers.push_back(tj);
   }
   doc["star_trackers"] = trackers;

@@ -135,6 +135,13 @@ struct GyroSimulation {
   std::optional<double> saturation;
 };
 
+/// What a star tracker outputs per exposure (scenario JSON `output`).
+enum class TrackerOutput {
+  stars,     ///< the identified star vectors (stars.csv); the default
+  attitude,  ///< its own attitude solution q_I_S with covariance (SimulatedDataset::attitudes)
+  both,      ///< the stars and the attitude solution of the same exposure
+};
+
 /// One star tracker.
 struct TrackerSimulation {
   std::string id = "st1";                     ///< tracker id (a valid CSV text field, unique)
@@ -167,6 +174,11 @@ struct TrackerSimulation {
   /// the tracker flies calibrated_mounting(q_B_S, δ_S) = q_B_S ⊗ Exp(δ_S) (boresight, field and
   /// stars), while dataset.json declares q_B_S unless Scenario::declare_calibration is true.
   Eigen::Vector3d alignment_error = Eigen::Vector3d::Zero();
+  /// What the tracker reports. In attitude (and both) mode each exposure's true stars, exactly
+  /// the noisy vectors the stars output holds (false stars excluded), are reduced to q_I_S by
+  /// QUEST, with the first-order covariance in S (tracker_attitude_from_stars). The noise draws
+  /// are the same in every mode, so switching the mode changes no other value.
+  TrackerOutput output = TrackerOutput::stars;
 };
 
 /// Largest component of TrackerSimulation::alignment_error [rad] (1°, 3600″): a mounting error,
@@ -201,7 +213,8 @@ struct Scenario {
 void validate_scenario(const Scenario& scenario);
 
 /// Names of the built-in scenarios, in a fixed order: "default", "inertial-hold", "spin",
-/// "nadir-leo", "slew", "tumble", "false-stars", "full-day", "calibration", "calibration-weak".
+/// "nadir-leo", "slew", "tumble", "false-stars", "full-day", "calibration", "calibration-weak",
+/// "attitude-output".
 std::vector<std::string> builtin_scenario_names();
 /// One-line description of a built-in scenario. Throws std::invalid_argument for an unknown name.
 std::string builtin_scenario_description(std::string_view name);
@@ -321,10 +334,11 @@ struct ExposureRecord {
   std::size_t stars = 0;              ///< stars reported (true and false)
   double sun_angle = 0.0;             ///< boresight–Sun angle [rad]
   double earth_limb_angle = 0.0;      ///< boresight–Earth-centre angle minus the disc radius [rad]
+  bool attitude = false;              ///< an attitude solution was output (attitude / both mode)
 };
 
 /// A false star: star `star` of exposure `exposure` (indices into SimulatedDataset::exposures and
-/// its stars).
+/// its stars; so only of trackers whose output includes stars).
 struct FalseStar {
   std::size_t exposure = 0;
   std::size_t star = 0;
@@ -349,11 +363,28 @@ struct CalibrationTruth {
   std::vector<TrackerCalibrationTruth> trackers = {};  ///< in the order of the scenario's trackers
 };
 
+/// A tracker's own attitude solution from the identified stars of one exposure: the stars' b_S
+/// (in S) and r_I as vector pairs with their σ (the tracker's `default_sigma` where a star's σ
+/// is 0), solved by the project's QUEST (wahba.hpp) with S as the body frame. cov_S is the
+/// first-order attitude covariance of Shuster & Oh (1981, "Three-axis attitude determination
+/// from vector observations", J. Guidance Control 4(1)), P_S = (Σᵢ σᵢ⁻² (I − b̂ᵢb̂ᵢᵀ))⁻¹ at the
+/// estimated directions b̂ᵢ = transform(q_I_S, rᵢ): the narrow field makes the roll about the
+/// boresight z_S several times less certain than the two cross axes. Stars whose index is in
+/// `excluded` (sorted or not) are left out. nullopt when fewer than two stars remain or QUEST
+/// reports a degenerate geometry (WahbaError). The result has t, tracker of the exposure and
+/// q_I_S with the canonical sign.
+std::optional<TrackerAttitude> tracker_attitude_from_stars(const StarExposure& exposure, double default_sigma,
+                                                           const std::vector<std::size_t>& excluded = {});
+
 /// The simulator's output.
 struct SimulatedDataset {
   io::DatasetInfo info;
   std::vector<GyroSample> gyro;            ///< t_k = k / rate_hz, k = 0 … ⌊duration · rate⌋
-  std::vector<StarExposure> exposures;     ///< exposures with at least one star, time order
+  /// Exposures with at least one star of the trackers whose output includes stars, time order.
+  std::vector<StarExposure> exposures;
+  /// Attitude solutions of the trackers whose output includes the attitude, in the order of the
+  /// time tags (t is the tag, as in exposures; tracker indexes info.trackers).
+  std::vector<TrackerAttitude> attitudes;
   /// True q_I_B at every gyro time, with the true bias at that time, rotated to B
   /// (rotate(q_B_G, b_G)), the frame in which the estimators estimate it.
   std::vector<AttitudeSample> truth;
