@@ -16,6 +16,7 @@
 #include <cmath>
 #include <numbers>
 #include <stdexcept>
+#include <system_error>
 #include <utility>
 
 namespace hamilton::sim {
@@ -319,6 +320,10 @@ std::optional<TrackerAttitude> tracker_attitude_from_stars(const StarExposure& e
     // covariance at the estimated directions) is the covariance of q_true = q ⊗ Exp(δθ). The
     // dataset's model q = q_true ⊗ Exp(v) has v = −δθ to first order: the same covariance.
     const WahbaSolution sol = quest(pairs);
+    // A nearly degenerate pair (two stars a few arcseconds apart) passes QUEST's test but leaves
+    // the roll σ above 0.1 rad, where the first-order covariance means nothing and which the
+    // dataset format does not hold (io::kMaxStarSigma): a real tracker flags that solution too.
+    if (!(sol.P_dtheta.diagonal().maxCoeff() <= io::kMaxStarSigma * io::kMaxStarSigma)) return std::nullopt;
     TrackerAttitude a;
     a.t = exposure.t;
     a.tracker = exposure.tracker;
@@ -495,6 +500,9 @@ SimulatedDataset simulate(const Scenario& sc, const sky::Catalog& catalog, std::
       } else {
         if (tr.output != TrackerOutput::stars) {
           if (std::optional<TrackerAttitude> a = tracker_attitude_from_stars(exposure, tr.sigma, false_here)) {
+            // What tracker_attitudes.csv holds, one σ per sensor axis: the correlations go (a
+            // tracker reports its σ per axis), the in-memory data stay what a reader loads.
+            a->cov_S = Eigen::Matrix3d(a->cov_S.diagonal().asDiagonal());
             out.attitudes.push_back(*a);
             rec.attitude = true;
           }
@@ -526,6 +534,10 @@ SimulatedDataset simulate(const Scenario& sc, const sky::Catalog& catalog, std::
     }
     if ((median.array() > 0.0).all()) info.trackers[i].attitude_sigma = median;
   }
+  // The dataset names the files it has: no stars.csv when no exposure of a stars-output tracker
+  // saw a star (e.g. every tracker in attitude mode), tracker_attitudes.csv only with solutions.
+  if (out.exposures.empty()) info.stars_file.reset();
+  if (!out.attitudes.empty()) info.attitudes_file = "tracker_attitudes.csv";
   return out;
 }
 
@@ -668,8 +680,19 @@ void write_simulation(const std::filesystem::path& dir, const Scenario& scenario
   // beside the data of a later run in the same directory.
   outputs.stage(dir / "calibration_truth.json").stream() << calibration_truth_json(data.calibration);
 
-  io::stage_dataset(outputs, dir, data.info, data.gyro, data.exposures, std::span<const AttitudeSample>(data.truth));
+  io::stage_dataset(outputs, dir, data.info, data.gyro, data.exposures, std::span<const TrackerAttitude>(data.attitudes),
+                    std::span<const AttitudeSample>(data.truth));
   outputs.commit_all();
+  // A stars or attitudes file of an earlier run that this dataset.json does not name would sit,
+  // stale, beside this run's data: removed once the new dataset is published.
+  const std::pair<const char*, bool> named[] = {{"stars.csv", data.info.stars_file.has_value()},
+                                                 {"tracker_attitudes.csv", data.info.attitudes_file.has_value()}};
+  for (const auto& [name, in_use] : named) {
+    std::error_code ec;
+    if (!in_use && std::filesystem::symlink_status(dir / name, ec).type() == std::filesystem::file_type::regular) {
+      std::filesystem::remove(dir / name, ec);
+    }
+  }
 }
 
 }  // namespace hamilton::sim

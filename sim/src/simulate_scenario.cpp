@@ -380,7 +380,7 @@ Scenario make_calibration_weak() {
 Scenario make_attitude_output() {
   // Trackers that solve their own attitude: the default scenario's geometry and gyro, both
   // trackers in attitude mode (tracker_attitudes.csv, no stars.csv). With 6″ stars in a 10°
-  // field the solutions have about 1–2″ cross-boresight and 10–20″ about the boresight.
+  // field the solutions have about 2″ cross-boresight and 16″ about the boresight.
   Scenario s = make_default();
   s.name = "attitude-output";
   for (TrackerSimulation& t : s.trackers) t.output = TrackerOutput::attitude;

@@ -10,11 +10,13 @@
 #include <hamilton/sim/simulate.hpp>
 
 #include "testing/synthetic_catalog.hpp"
+#include "testing/temp_dir.hpp"
 
 #include <gtest/gtest.h>
 
 #include <algorithm>
 #include <cmath>
+#include <filesystem>
 #include <map>
 #include <string>
 #include <utility>
@@ -91,8 +93,13 @@ TEST(AttitudeOutput, BothModeAttitudeIsQuestOfTheWrittenTrueStars) {
       info += (Eigen::Matrix3d::Identity() - b * b.transpose()) / (p.sigma * p.sigma);
     }
     const Eigen::Matrix3d P = info.inverse();
-    EXPECT_LT((a.cov_S - P).norm(), 1e-6 * P.norm()) << "t = " << x.t;
-    EXPECT_EQ(a.cov_S, a.cov_S.transpose());
+    // The dataset keeps σ² per axis (the file's form); the function gives the whole matrix.
+    const Eigen::Matrix3d P_diag = P.diagonal().asDiagonal();
+    EXPECT_LT((a.cov_S - P_diag).norm(), 1e-6 * P.norm()) << "t = " << x.t;
+    const std::optional<TrackerAttitude> full = tracker_attitude_from_stars(x, s.trackers[x.tracker].sigma, false_of[e]);
+    ASSERT_TRUE(full.has_value());
+    EXPECT_LT((full->cov_S - P).norm(), 1e-6 * P.norm()) << "t = " << x.t;
+    EXPECT_EQ(full->cov_S, full->cov_S.transpose());
     ++checked;
   }
   EXPECT_EQ(checked, d.attitudes.size());
@@ -144,7 +151,7 @@ TEST(AttitudeOutput, ErrorsAgreeWithTheWrittenSigma) {
     const Quaternion q_true = truth.at(a.t).q_I_B * s.trackers[a.tracker].q_B_S;
     const Eigen::Vector3d v = boxminus(a.q_I_S, q_true);
     for (int k = 0; k < 3; ++k) sum_sq[k] += v[k] * v[k] / a.cov_S(k, k);
-    nees += v.dot(a.cov_S.ldlt().solve(v));
+    nees += v.dot(a.cov_S.ldlt().solve(v));  // E = tr(diag(P)⁻¹ P) = 3 with the diagonal too
     ratio.push_back(std::sqrt(a.cov_S(2, 2) / std::max(a.cov_S(0, 0), a.cov_S(1, 1))));
   }
   const auto n = static_cast<double>(d.attitudes.size());
@@ -223,6 +230,49 @@ TEST(AttitudeOutput, TooFewStarsGiveNoAttitude) {
   // Two stars: the cross axis normal to their plane (y here) is fixed by both, the roll about
   // the boresight by their 0.1 rad separation only: σ_z ≫ σ_y.
   EXPECT_GT(sol->cov_S(2, 2), 50.0 * sol->cov_S(1, 1));
+}
+
+// The files: attitude mode writes tracker_attitudes.csv and no stars.csv, and the dataset reads
+// back with the in-memory solutions (q to the last bit, σ = √diag cov_S); "both" writes both
+// files; a later stars-only run in the same directory leaves no stale tracker_attitudes.csv.
+TEST(AttitudeOutput, WritesTrackerAttitudesAndReadsThemBack) {
+  namespace fs = std::filesystem;
+  hamilton::testing::TempDir dir("attitude_output");
+  Scenario s = builtin_scenario("attitude-output");
+  s.duration = 20.0;
+  const SimulatedDataset d = simulate(s, synthetic_catalog(), 4);
+  ASSERT_FALSE(d.attitudes.empty());
+  write_simulation(dir.path, s, d);
+  EXPECT_FALSE(fs::exists(dir.path / "stars.csv"));
+  ASSERT_TRUE(fs::exists(dir.path / "tracker_attitudes.csv"));
+  const io::Dataset back = io::load_dataset(dir.path);
+  EXPECT_TRUE(back.exposures.empty());
+  ASSERT_EQ(back.attitudes.size(), d.attitudes.size());
+  for (std::size_t i = 0; i < d.attitudes.size(); ++i) {
+    const TrackerAttitude& a = d.attitudes[i];
+    const TrackerAttitude& b = back.attitudes[i];
+    EXPECT_EQ(b.t, a.t);
+    EXPECT_EQ(b.tracker, a.tracker);
+    EXPECT_LT(error_angle(b.q_I_S, a.q_I_S), 1e-15);
+    for (int k = 0; k < 3; ++k) EXPECT_NEAR(std::sqrt(b.cov_S(k, k)), std::sqrt(a.cov_S(k, k)), 1e-15 * std::sqrt(a.cov_S(k, k)));
+  }
+  for (std::size_t i = 0; i < 2; ++i) EXPECT_EQ(back.info.trackers[i].attitude_sigma, d.info.trackers[i].attitude_sigma);
+
+  s.trackers[0].output = TrackerOutput::both;
+  s.trackers[1].output = TrackerOutput::stars;
+  const SimulatedDataset mixed = simulate(s, synthetic_catalog(), 4);
+  write_simulation(dir.path, s, mixed);
+  const io::Dataset both = io::load_dataset(dir.path);
+  EXPECT_EQ(both.exposures.size(), mixed.exposures.size());
+  EXPECT_EQ(both.attitudes.size(), mixed.attitudes.size());
+  for (const TrackerAttitude& a : both.attitudes) EXPECT_EQ(a.tracker, 0u);  // st2 gives stars only
+  EXPECT_TRUE((both.info.trackers[1].attitude_sigma.array() == 0.0).all());
+
+  s.trackers[0].output = TrackerOutput::stars;
+  write_simulation(dir.path, s, simulate(s, synthetic_catalog(), 4));
+  EXPECT_TRUE(fs::exists(dir.path / "stars.csv"));
+  EXPECT_FALSE(fs::exists(dir.path / "tracker_attitudes.csv"));
+  EXPECT_TRUE(io::load_dataset(dir.path).attitudes.empty());
 }
 
 TEST(AttitudeOutput, ScenarioKeyIsStrictAndRoundTrips) {

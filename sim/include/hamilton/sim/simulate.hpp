@@ -370,8 +370,9 @@ struct CalibrationTruth {
 /// from vector observations", J. Guidance Control 4(1)), P_S = (Σᵢ σᵢ⁻² (I − b̂ᵢb̂ᵢᵀ))⁻¹ at the
 /// estimated directions b̂ᵢ = transform(q_I_S, rᵢ): the narrow field makes the roll about the
 /// boresight z_S several times less certain than the two cross axes. Stars whose index is in
-/// `excluded` (sorted or not) are left out. nullopt when fewer than two stars remain or QUEST
-/// reports a degenerate geometry (WahbaError). The result has t, tracker of the exposure and
+/// `excluded` (sorted or not) are left out. nullopt when fewer than two stars remain, QUEST
+/// reports a degenerate geometry (WahbaError), or a σ exceeds io::kMaxStarSigma (0.1 rad: a
+/// nearly degenerate pair, beyond first order and the dataset format's range). The result has t, tracker of the exposure and
 /// q_I_S with the canonical sign.
 std::optional<TrackerAttitude> tracker_attitude_from_stars(const StarExposure& exposure, double default_sigma,
                                                            const std::vector<std::size_t>& excluded = {});
@@ -383,7 +384,9 @@ struct SimulatedDataset {
   /// Exposures with at least one star of the trackers whose output includes stars, time order.
   std::vector<StarExposure> exposures;
   /// Attitude solutions of the trackers whose output includes the attitude, in the order of the
-  /// time tags (t is the tag, as in exposures; tracker indexes info.trackers).
+  /// time tags (t is the tag, as in exposures; tracker indexes info.trackers). cov_S is the
+  /// diagonal of tracker_attitude_from_stars' covariance (σ² per sensor axis), what
+  /// tracker_attitudes.csv holds.
   std::vector<TrackerAttitude> attitudes;
   /// True q_I_B at every gyro time, with the true bias at that time, rotated to B
   /// (rotate(q_B_G, b_G)), the frame in which the estimators estimate it.
@@ -405,8 +408,10 @@ struct SimulatedDataset {
 /// std::invalid_argument for an invalid scenario.
 SimulatedDataset simulate(const Scenario& scenario, const sky::Catalog& catalog, std::uint64_t seed);
 
-/// Writes `data` into `dir` through write_dataset (dataset.json, gyro.csv, stars.csv, truth.csv),
-/// plus `false_stars.csv` (`t,tracker,index,star_id`: index 0-based within the exposure),
+/// Writes `data` into `dir` through write_dataset (dataset.json, gyro.csv, stars.csv when
+/// data.info.stars_file is set, tracker_attitudes.csv when data.info.attitudes_file is set — as
+/// simulate() sets them: stars of stars/both-mode trackers, solutions of attitude/both-mode ones —
+/// and truth.csv), plus `false_stars.csv` (`t,tracker,index,star_id`: index 0-based within the exposure),
 /// `outages.csv` (`t,tracker,reason,sun_angle,earth_limb_angle`, reason ∈ sun|earth|no_stars),
 /// `simulation.json` (scenario, seed, counts) and `calibration_truth.json` (data.calibration;
 /// format in docs/simulator.md; written for every run, so that a directory never holds the truth
@@ -414,8 +419,10 @@ SimulatedDataset simulate(const Scenario& scenario, const sky::Catalog& catalog,
 /// io::OutputSet: each is written to a temporary, and only when all are complete are they renamed,
 /// the extra files first and dataset.json last (an old dataset.json is removed before the first
 /// rename, so a crash midway leaves a directory without dataset.json, visibly incomplete; a
-/// failure before the renames leaves the directory as it was). Throws std::invalid_argument when
-/// the dataset cannot be written (e.g. no exposure had a star) and std::system_error on I/O errors.
+/// failure before the renames leaves the directory as it was). After publishing, a regular file
+/// stars.csv or tracker_attitudes.csv that dataset.json does not name (an earlier run's) is
+/// removed. Throws std::invalid_argument when the dataset cannot be written (e.g. no exposure had
+/// a star and no tracker an attitude) and std::system_error on I/O errors.
 void write_simulation(const std::filesystem::path& dir, const Scenario& scenario, const SimulatedDataset& data);
 
 }  // namespace hamilton::sim
