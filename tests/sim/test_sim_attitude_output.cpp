@@ -18,6 +18,8 @@
 #include <cmath>
 #include <filesystem>
 #include <map>
+#include <numbers>
+#include <optional>
 #include <string>
 #include <utility>
 #include <vector>
@@ -227,6 +229,15 @@ TEST(AttitudeOutput, TooFewStarsGiveNoAttitude) {
   EXPECT_EQ(sol->tracker, 1u);
   EXPECT_LT(error_angle(sol->q_I_S, Quaternion::identity()), 1e-12);
   EXPECT_FALSE(tracker_attitude_from_stars(x, 2e-5, {0}).has_value());  // one left
+  // Two stars 20″ apart: QUEST solves it, but the σ about their common direction is ≈ √2 σ/20″ ≈
+  // 0.4 rad, beyond first order and the format's 0.1 rad: no solution.
+  StarObservation c = a;
+  c.b_S = c.r_I = Eigen::Vector3d(20.0 * std::numbers::pi / 648000.0, 0.0, 1.0).normalized();
+  x.stars = {a, c};
+  const std::vector<VectorPair> close = {{a.b_S, a.r_I, 6e-5 / 2.0}, {c.b_S, c.r_I, 6e-5 / 2.0}};
+  const WahbaSolution q_close = quest(close);
+  EXPECT_GT(q_close.P_dtheta.diagonal().maxCoeff(), 0.1 * 0.1);
+  EXPECT_FALSE(tracker_attitude_from_stars(x, 3e-5).has_value());
   // Two stars: the cross axis normal to their plane (y here) is fixed by both, the roll about
   // the boresight by their 0.1 rad separation only: σ_z ≫ σ_y.
   EXPECT_GT(sol->cov_S(2, 2), 50.0 * sol->cov_S(1, 1));

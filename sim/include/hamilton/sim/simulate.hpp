@@ -404,8 +404,11 @@ struct SimulatedDataset {
 /// dataset's r columns mean; the simulated b_S are consistent with them. Each exposure is taken
 /// at its true time through the true mounting and tagged with tagged_time(t, latency); the
 /// exposures are in the order of their tags. Row 0 of the gyro (whose interval has no start)
-/// carries the instantaneous true rate at t = 0 through the same error model. Throws
-/// std::invalid_argument for an invalid scenario.
+/// carries the instantaneous true rate at t = 0 through the same error model. A tracker in
+/// attitude or both mode adds one TrackerAttitude per exposure that tracker_attitude_from_stars
+/// solves (its true stars; the declared info.trackers[i].attitude_sigma is the per-axis median
+/// of its rows' σ); info.stars_file is unset when no exposure was kept, info.attitudes_file set
+/// when there are solutions. Throws std::invalid_argument for an invalid scenario.
 SimulatedDataset simulate(const Scenario& scenario, const sky::Catalog& catalog, std::uint64_t seed);
 
 /// Writes `data` into `dir` through write_dataset (dataset.json, gyro.csv, stars.csv when
