@@ -1672,6 +1672,28 @@ TEST(TrackerAttitudes, ReadsRowsDefaultsSigmaAndKeepsTheSignOfQ) {
             4u);
 }
 
+// docs/dataset-format.md's example of tracker_attitudes.csv, read with its trackers (st1 declares
+// attitude_sigma [1e-5, 1e-5, 8e-5], st2 none).
+TEST(TrackerAttitudes, ReadsTheSpecsExample) {
+  std::vector<StarTracker> trackers = two_trackers();
+  trackers[0].attitude_sigma = Eigen::Vector3d(1e-5, 1e-5, 8e-5);
+  std::istringstream in(
+      "t,tracker,qx,qy,qz,qw,sigma_x,sigma_y,sigma_z\n"
+      "0,st1,0.1,0.2,0.3,0.9273618495495703,1e-05,1e-05,8e-05\n"
+      "0,st2,-0.5,0.5,-0.5,-0.5,2e-05,2e-05,0.00012\n"
+      "0.5,st1,0.1001,0.2,0.3,0.9273510608178545,1e-05,1e-05,8e-05\n");
+  TrackerAttitudeReader r(in, "tracker_attitudes.csv", trackers);
+  std::vector<TrackerAttitude> rows;
+  TrackerAttitude a;
+  while (r.next(a)) rows.push_back(a);
+  ASSERT_EQ(rows.size(), 3u);
+  EXPECT_EQ(rows[1].tracker, 1u);
+  EXPECT_EQ(rows[1].q_I_S.w(), -0.5);
+  EXPECT_EQ(rows[1].cov_S, diag_sq(Eigen::Vector3d(2e-5, 2e-5, 1.2e-4)));
+  EXPECT_EQ(rows[2].t, 0.5);
+  EXPECT_EQ(rows[2].cov_S, diag_sq(trackers[0].attitude_sigma));
+}
+
 TEST(TrackerAttitudes, BadInput) {
   const std::string f = "tracker_attitudes.csv:";
   const std::string h = "t,tracker,qx,qy,qz,qw\n";
