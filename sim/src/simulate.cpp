@@ -6,6 +6,7 @@
 #include <hamilton/io/csv.hpp>
 #include <hamilton/sim/simulate.hpp>
 #include <hamilton/estimation/models.hpp>
+#include <hamilton/estimation/wahba.hpp>
 
 #include <erfa.h>
 #include <fmt/format.h>
@@ -15,6 +16,7 @@
 #include <cmath>
 #include <numbers>
 #include <stdexcept>
+#include <system_error>
 #include <utility>
 
 namespace hamilton::sim {
@@ -303,6 +305,36 @@ Eigen::Vector3d random_in_cone(double half, std::mt19937_64& rng) {
 
 }  // namespace
 
+std::optional<TrackerAttitude> tracker_attitude_from_stars(const StarExposure& exposure, double default_sigma,
+                                                           const std::vector<std::size_t>& excluded) {
+  std::vector<VectorPair> pairs;
+  pairs.reserve(exposure.stars.size());
+  for (std::size_t i = 0; i < exposure.stars.size(); ++i) {
+    if (std::find(excluded.begin(), excluded.end(), i) != excluded.end()) continue;
+    const StarObservation& s = exposure.stars[i];
+    pairs.push_back(VectorPair{s.b_S, s.r_I, s.sigma > 0.0 ? s.sigma : default_sigma});
+  }
+  if (pairs.size() < 2) return std::nullopt;
+  try {
+    // S plays the body frame: QUEST's q_I_B is q_I_S, and its P_dtheta (Shuster & Oh's
+    // covariance at the estimated directions) is the covariance of q_true = q ⊗ Exp(δθ). The
+    // dataset's model q = q_true ⊗ Exp(v) has v = −δθ to first order: the same covariance.
+    const WahbaSolution sol = quest(pairs);
+    // A nearly degenerate pair (two stars a few arcseconds apart) passes QUEST's test but leaves
+    // the roll σ above 0.1 rad, where the first-order covariance means nothing and which the
+    // dataset format does not hold (io::kMaxStarSigma): a real tracker flags that solution too.
+    if (!(sol.P_dtheta.diagonal().maxCoeff() <= io::kMaxStarSigma * io::kMaxStarSigma)) return std::nullopt;
+    TrackerAttitude a;
+    a.t = exposure.t;
+    a.tracker = exposure.tracker;
+    a.q_I_S = sol.q_I_B;
+    a.cov_S = 0.5 * (sol.P_dtheta + sol.P_dtheta.transpose());
+    return a;
+  } catch (const WahbaError&) {
+    return std::nullopt;  // degenerate geometry (e.g. two nearly coincident stars): no solution
+  }
+}
+
 SimulatedDataset simulate(const Scenario& sc, const sky::Catalog& catalog, std::uint64_t seed) {
   validate_scenario(sc);
   const sky::JulianDate jd0 = epoch_tt(sc.epoch);
@@ -433,6 +465,8 @@ SimulatedDataset simulate(const Scenario& sc, const sky::Catalog& catalog, std::
       exposure.tracker = slot.tracker;
       const double jd_single = jd.jd1 + jd.jd2;
       const double cos_fov = std::cos(tr.fov_half_angle);
+      const bool write_stars = tr.output != TrackerOutput::attitude;
+      std::vector<std::size_t> false_here;  // indices of this exposure's false stars
       for (const std::size_t idx : candidates) {
         if (exposure.stars.size() >= tr.max_stars) break;
         const sky::CatalogStar& cs = stars[idx];
@@ -457,18 +491,53 @@ SimulatedDataset simulate(const Scenario& sc, const sky::Catalog& catalog, std::
           const Eigen::Vector3d delta = tangent_basis(b_true) * Eigen::Vector2d(z1, z2);
           obs.b_S = rotate(Exp(delta), b_true).normalized();
         }
-        if (is_false) out.false_stars.push_back(FalseStar{out.exposures.size(), exposure.stars.size()});
+        if (is_false) false_here.push_back(exposure.stars.size());
         exposure.stars.push_back(std::move(obs));
       }
       rec.stars = exposure.stars.size();
       if (exposure.stars.empty()) {
         rec.status = ExposureStatus::no_stars;
       } else {
-        out.exposures.push_back(std::move(exposure));
+        if (tr.output != TrackerOutput::stars) {
+          if (std::optional<TrackerAttitude> a = tracker_attitude_from_stars(exposure, tr.sigma, false_here)) {
+            // What tracker_attitudes.csv holds, one σ per sensor axis: the correlations go (a
+            // tracker reports its σ per axis), the in-memory data stay what a reader loads.
+            a->cov_S = Eigen::Matrix3d(a->cov_S.diagonal().asDiagonal());
+            out.attitudes.push_back(*a);
+            rec.attitude = true;
+          }
+        }
+        if (write_stars) {
+          for (const std::size_t i : false_here) out.false_stars.push_back(FalseStar{out.exposures.size(), i});
+          out.exposures.push_back(std::move(exposure));
+        }
       }
     }
     out.schedule.push_back(rec);
   }
+
+  // The declared default σ of an attitude-output tracker (dataset.json attitude_sigma, used for
+  // rows without their own): per axis, the median of the σ its solutions carry, a typical
+  // exposure's. Stars-only trackers declare none, so their dataset.json is as before.
+  for (std::size_t i = 0; i < sc.trackers.size(); ++i) {
+    if (sc.trackers[i].output == TrackerOutput::stars) continue;
+    Eigen::Vector3d median = Eigen::Vector3d::Zero();
+    for (Eigen::Index k = 0; k < 3; ++k) {
+      std::vector<double> v;
+      for (const TrackerAttitude& a : out.attitudes) {
+        if (a.tracker == i) v.push_back(std::sqrt(a.cov_S(k, k)));
+      }
+      if (v.empty()) break;
+      const auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
+      std::nth_element(v.begin(), mid, v.end());
+      median[k] = *mid;
+    }
+    if ((median.array() > 0.0).all()) info.trackers[i].attitude_sigma = median;
+  }
+  // The dataset names the files it has: no stars.csv when no exposure of a stars-output tracker
+  // saw a star (e.g. every tracker in attitude mode), tracker_attitudes.csv only with solutions.
+  if (out.exposures.empty()) info.stars_file.reset();
+  if (!out.attitudes.empty()) info.attitudes_file = "tracker_attitudes.csv";
   return out;
 }
 
@@ -526,9 +595,9 @@ const char* reason_name(ExposureStatus s) {
 }  // namespace
 
 void write_simulation(const std::filesystem::path& dir, const Scenario& scenario, const SimulatedDataset& data) {
-  if (data.exposures.empty()) {
-    throw std::invalid_argument("write_simulation: no exposure saw a star (all excluded or empty fields); "
-                                "a dataset needs at least one star observation");
+  if (data.exposures.empty() && data.attitudes.empty()) {
+    throw std::invalid_argument("write_simulation: no exposure gave a star or an attitude (all excluded, empty "
+                                "fields or too few stars); a dataset needs at least one tracker measurement");
   }
   std::filesystem::create_directories(dir);
   const std::vector<StarTracker>& trackers = data.info.trackers;
@@ -584,14 +653,24 @@ void write_simulation(const std::filesystem::path& dir, const Scenario& scenario
         none += r.status == ExposureStatus::no_stars;
       }
       for (const FalseStar& f : data.false_stars) nfalse += data.exposures[f.exposure].tracker == i;
-      per.push_back({{"id", trackers[i].id},
-                     {"exposures_scheduled", scheduled},
-                     {"exposures_with_stars", ok},
-                     {"sun_excluded", sun},
-                     {"earth_excluded", earth},
-                     {"no_stars", none},
-                     {"stars", nstars},
-                     {"false_stars", nfalse}});
+      nlohmann::ordered_json entry = {{"id", trackers[i].id},
+                                      {"exposures_scheduled", scheduled},
+                                      {"exposures_with_stars", ok},
+                                      {"sun_excluded", sun},
+                                      {"earth_excluded", earth},
+                                      {"no_stars", none},
+                                      {"stars", nstars},
+                                      {"false_stars", nfalse}};
+      // Only for trackers that output attitudes, so that stars-only runs keep their summary.
+      const TrackerOutput mode = i < scenario.trackers.size() ? scenario.trackers[i].output : TrackerOutput::stars;
+      if (mode != TrackerOutput::stars) {
+        std::size_t natt = 0;
+        for (const TrackerAttitude& a : data.attitudes) natt += a.tracker == i;
+        entry["output"] = mode == TrackerOutput::attitude ? "attitude" : "both";
+        entry["attitudes"] = natt;
+        entry["exposures_without_attitude"] = ok - natt;  // fewer than 2 true stars, or degenerate
+      }
+      per.push_back(std::move(entry));
     }
     j["star_trackers"] = per;
     summary_file.stream() << j.dump(2) << '\n';
@@ -601,8 +680,19 @@ void write_simulation(const std::filesystem::path& dir, const Scenario& scenario
   // beside the data of a later run in the same directory.
   outputs.stage(dir / "calibration_truth.json").stream() << calibration_truth_json(data.calibration);
 
-  io::stage_dataset(outputs, dir, data.info, data.gyro, data.exposures, std::span<const AttitudeSample>(data.truth));
+  io::stage_dataset(outputs, dir, data.info, data.gyro, data.exposures, std::span<const TrackerAttitude>(data.attitudes),
+                    std::span<const AttitudeSample>(data.truth));
   outputs.commit_all();
+  // A stars or attitudes file of an earlier run that this dataset.json does not name would sit,
+  // stale, beside this run's data: removed once the new dataset is published.
+  const std::pair<const char*, bool> named[] = {{"stars.csv", data.info.stars_file.has_value()},
+                                                 {"tracker_attitudes.csv", data.info.attitudes_file.has_value()}};
+  for (const auto& [name, in_use] : named) {
+    std::error_code ec;
+    if (!in_use && std::filesystem::symlink_status(dir / name, ec).type() == std::filesystem::file_type::regular) {
+      std::filesystem::remove(dir / name, ec);
+    }
+  }
 }
 
 }  // namespace hamilton::sim

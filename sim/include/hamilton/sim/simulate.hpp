@@ -135,6 +135,13 @@ struct GyroSimulation {
   std::optional<double> saturation;
 };
 
+/// What a star tracker outputs per exposure (scenario JSON `output`).
+enum class TrackerOutput {
+  stars,     ///< the identified star vectors (stars.csv); the default
+  attitude,  ///< its own attitude solution q_I_S with covariance (SimulatedDataset::attitudes)
+  both,      ///< the stars and the attitude solution of the same exposure
+};
+
 /// One star tracker.
 struct TrackerSimulation {
   std::string id = "st1";                     ///< tracker id (a valid CSV text field, unique)
@@ -167,6 +174,11 @@ struct TrackerSimulation {
   /// the tracker flies calibrated_mounting(q_B_S, δ_S) = q_B_S ⊗ Exp(δ_S) (boresight, field and
   /// stars), while dataset.json declares q_B_S unless Scenario::declare_calibration is true.
   Eigen::Vector3d alignment_error = Eigen::Vector3d::Zero();
+  /// What the tracker reports. In attitude (and both) mode each exposure's true stars, exactly
+  /// the noisy vectors the stars output holds (false stars excluded), are reduced to q_I_S by
+  /// QUEST, with the first-order covariance in S (tracker_attitude_from_stars). The noise draws
+  /// are the same in every mode, so switching the mode changes no other value.
+  TrackerOutput output = TrackerOutput::stars;
 };
 
 /// Largest component of TrackerSimulation::alignment_error [rad] (1°, 3600″): a mounting error,
@@ -201,7 +213,8 @@ struct Scenario {
 void validate_scenario(const Scenario& scenario);
 
 /// Names of the built-in scenarios, in a fixed order: "default", "inertial-hold", "spin",
-/// "nadir-leo", "slew", "tumble", "false-stars", "full-day", "calibration", "calibration-weak".
+/// "nadir-leo", "slew", "tumble", "false-stars", "full-day", "calibration", "calibration-weak",
+/// "attitude-output".
 std::vector<std::string> builtin_scenario_names();
 /// One-line description of a built-in scenario. Throws std::invalid_argument for an unknown name.
 std::string builtin_scenario_description(std::string_view name);
@@ -321,10 +334,11 @@ struct ExposureRecord {
   std::size_t stars = 0;              ///< stars reported (true and false)
   double sun_angle = 0.0;             ///< boresight–Sun angle [rad]
   double earth_limb_angle = 0.0;      ///< boresight–Earth-centre angle minus the disc radius [rad]
+  bool attitude = false;              ///< an attitude solution was output (attitude / both mode)
 };
 
 /// A false star: star `star` of exposure `exposure` (indices into SimulatedDataset::exposures and
-/// its stars).
+/// its stars; so only of trackers whose output includes stars).
 struct FalseStar {
   std::size_t exposure = 0;
   std::size_t star = 0;
@@ -349,11 +363,31 @@ struct CalibrationTruth {
   std::vector<TrackerCalibrationTruth> trackers = {};  ///< in the order of the scenario's trackers
 };
 
+/// A tracker's own attitude solution from the identified stars of one exposure: the stars' b_S
+/// (in S) and r_I as vector pairs with their σ (the tracker's `default_sigma` where a star's σ
+/// is 0), solved by the project's QUEST (wahba.hpp) with S as the body frame. cov_S is the
+/// first-order attitude covariance of Shuster & Oh (1981, "Three-axis attitude determination
+/// from vector observations", J. Guidance Control 4(1)), P_S = (Σᵢ σᵢ⁻² (I − b̂ᵢb̂ᵢᵀ))⁻¹ at the
+/// estimated directions b̂ᵢ = transform(q_I_S, rᵢ): the narrow field makes the roll about the
+/// boresight z_S several times less certain than the two cross axes. Stars whose index is in
+/// `excluded` (sorted or not) are left out. nullopt when fewer than two stars remain, QUEST
+/// reports a degenerate geometry (WahbaError), or a σ exceeds io::kMaxStarSigma (0.1 rad: a
+/// nearly degenerate pair, beyond first order and the dataset format's range). The result has t, tracker of the exposure and
+/// q_I_S with the canonical sign.
+std::optional<TrackerAttitude> tracker_attitude_from_stars(const StarExposure& exposure, double default_sigma,
+                                                           const std::vector<std::size_t>& excluded = {});
+
 /// The simulator's output.
 struct SimulatedDataset {
   io::DatasetInfo info;
   std::vector<GyroSample> gyro;            ///< t_k = k / rate_hz, k = 0 … ⌊duration · rate⌋
-  std::vector<StarExposure> exposures;     ///< exposures with at least one star, time order
+  /// Exposures with at least one star of the trackers whose output includes stars, time order.
+  std::vector<StarExposure> exposures;
+  /// Attitude solutions of the trackers whose output includes the attitude, in the order of the
+  /// time tags (t is the tag, as in exposures; tracker indexes info.trackers). cov_S is the
+  /// diagonal of tracker_attitude_from_stars' covariance (σ² per sensor axis), what
+  /// tracker_attitudes.csv holds.
+  std::vector<TrackerAttitude> attitudes;
   /// True q_I_B at every gyro time, with the true bias at that time, rotated to B
   /// (rotate(q_B_G, b_G)), the frame in which the estimators estimate it.
   std::vector<AttitudeSample> truth;
@@ -370,12 +404,17 @@ struct SimulatedDataset {
 /// dataset's r columns mean; the simulated b_S are consistent with them. Each exposure is taken
 /// at its true time through the true mounting and tagged with tagged_time(t, latency); the
 /// exposures are in the order of their tags. Row 0 of the gyro (whose interval has no start)
-/// carries the instantaneous true rate at t = 0 through the same error model. Throws
-/// std::invalid_argument for an invalid scenario.
+/// carries the instantaneous true rate at t = 0 through the same error model. A tracker in
+/// attitude or both mode adds one TrackerAttitude per exposure that tracker_attitude_from_stars
+/// solves (its true stars; the declared info.trackers[i].attitude_sigma is the per-axis median
+/// of its rows' σ); info.stars_file is unset when no exposure was kept, info.attitudes_file set
+/// when there are solutions. Throws std::invalid_argument for an invalid scenario.
 SimulatedDataset simulate(const Scenario& scenario, const sky::Catalog& catalog, std::uint64_t seed);
 
-/// Writes `data` into `dir` through write_dataset (dataset.json, gyro.csv, stars.csv, truth.csv),
-/// plus `false_stars.csv` (`t,tracker,index,star_id`: index 0-based within the exposure),
+/// Writes `data` into `dir` through write_dataset (dataset.json, gyro.csv, stars.csv when
+/// data.info.stars_file is set, tracker_attitudes.csv when data.info.attitudes_file is set — as
+/// simulate() sets them: stars of stars/both-mode trackers, solutions of attitude/both-mode ones —
+/// and truth.csv), plus `false_stars.csv` (`t,tracker,index,star_id`: index 0-based within the exposure),
 /// `outages.csv` (`t,tracker,reason,sun_angle,earth_limb_angle`, reason ∈ sun|earth|no_stars),
 /// `simulation.json` (scenario, seed, counts) and `calibration_truth.json` (data.calibration;
 /// format in docs/simulator.md; written for every run, so that a directory never holds the truth
@@ -383,8 +422,10 @@ SimulatedDataset simulate(const Scenario& scenario, const sky::Catalog& catalog,
 /// io::OutputSet: each is written to a temporary, and only when all are complete are they renamed,
 /// the extra files first and dataset.json last (an old dataset.json is removed before the first
 /// rename, so a crash midway leaves a directory without dataset.json, visibly incomplete; a
-/// failure before the renames leaves the directory as it was). Throws std::invalid_argument when
-/// the dataset cannot be written (e.g. no exposure had a star) and std::system_error on I/O errors.
+/// failure before the renames leaves the directory as it was). After publishing, a regular file
+/// stars.csv or tracker_attitudes.csv that dataset.json does not name (an earlier run's) is
+/// removed. Throws std::invalid_argument when the dataset cannot be written (e.g. no exposure had
+/// a star and no tracker an attitude) and std::system_error on I/O errors.
 void write_simulation(const std::filesystem::path& dir, const Scenario& scenario, const SimulatedDataset& data);
 
 }  // namespace hamilton::sim
