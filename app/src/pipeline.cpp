@@ -783,7 +783,11 @@ std::vector<TrackerAttitude> read_tracker_aem(const io::DatasetInfo& info, const
     }
     for (const AttitudeSample& s : samples) {
       TrackerAttitude a;
-      a.t = s.t;
+      // The epoch difference through two-part Julian dates carries ~1e-10 s of rounding: to the
+      // nanosecond, an AEM epoch written for the time of a CSV row (t = 1.0) is that row's time
+      // exactly, not an epoch a fraction of a nanosecond away (which the batch would have to
+      // bridge with a gyro interval of that length).
+      a.t = std::round(s.t * 1e9) / 1e9;
       a.tracker = tracker;
       a.q_I_S = s.q_I_B;  // the AEM's non-inertial frame is the tracker's S
       a.cov_S = sigma.cwiseAbs2().asDiagonal();
