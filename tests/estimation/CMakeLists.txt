@@ -16,3 +16,4 @@ hamilton_add_test(test_fault_monitor test_fault_monitor.cpp LIBS hamilton::estim
 hamilton_add_test(test_batch_calibration_covariance test_batch_calibration_covariance.cpp LIBS hamilton_batch_internal hamilton::sim)
 hamilton_add_test(test_tracker_attitude_model test_tracker_attitude_model.cpp LIBS hamilton::estimation)
 hamilton_add_test(test_batch_attitude_residuals test_batch_attitude_residuals.cpp LIBS hamilton_batch_internal GTest::gmock)
+hamilton_add_test(test_tracker_attitude_consistency test_tracker_attitude_consistency.cpp LIBS hamilton_batch_internal)
