@@ -320,5 +320,66 @@ TEST(TrackerAttitudeBatch, RejectsInvalidAttitudes) {
   EXPECT_THROW(solve({}), batch::BatchError);  // no measurement at all
 }
 
+TEST(TrackerAttitudeCalibration, MekfAndBatchEstimateATrackerAlignmentFromItsAttitudes) {
+  // The calibrated model: two trackers give attitudes at the same times; tracker 1 is truly mounted
+  // at q_B_S ⊗ Exp(δ_S). Tracker 0 is the reference, so δ_S of tracker 1 is determined (its latency,
+  // at a constant rate, would not be: a shift along the trajectory fits the gyro too). A short
+  // Monte Carlo checks the estimates against their σ.
+  const double as = kArcsec;
+  const Eigen::Vector3d delta_true(100 * as, -50 * as, 200 * as);
+  SimConfig cfg = attitude_config();
+  cfg.duration = 200.0;
+  cfg.trackers.push_back(SimTracker{from_axis_angle(Eigen::Vector3d(0.0, 1.0, 0.2).normalized(), -0.9), 0.0});
+  cfg.simultaneous = true;
+  const int runs = 8;
+  double z2_mekf = 0.0, z2_batch = 0.0;
+  std::mt19937_64 gen(900);
+  std::normal_distribution<double> n01(0.0, 1.0);
+  const Eigen::Matrix3d C = Eigen::LLT<Eigen::Matrix3d>(attitude_cov()).matrixL();
+  for (int run = 0; run < runs; ++run) {
+    const SimData d = simulate(cfg, 500 + run);
+    std::vector<TrackerAttitude> att;
+    for (const StarExposure& e : d.exposures) {
+      TrackerAttitude m;
+      m.t = e.t;
+      m.tracker = e.tracker;
+      m.cov_S = attitude_cov();
+      Quaternion q_B_S = cfg.trackers[e.tracker].q_B_S;
+      if (e.tracker == 1) q_B_S = q_B_S * Exp(delta_true);
+      m.q_I_S = d.truth(e.t) * q_B_S * Exp(Eigen::Vector3d(C * Eigen::Vector3d(n01(gen), n01(gen), n01(gen))));
+      att.push_back(m);
+    }
+    MekfParameters p = params_for(cfg, 1e-4);
+    p.calibration.alignment = true;
+    Mekf f(p);
+    feed(f, d.gyro, {}, att);
+    const CalibrationEstimate cm = f.calibration();
+    ASSERT_EQ(cm.x.size(), 3);
+    batch::BatchOptions o = batch_options();
+    o.calibration.alignment = true;
+    const batch::BatchResult b = batch::solve_batch(p.gyro, p.trackers, d.gyro, {}, att, o);
+    ASSERT_TRUE(b.calibration.has_value());
+    const CalibrationEstimate& cb = *b.calibration;
+    for (int i = 0; i < 3; ++i) {
+      EXPECT_LT(cb.sigma(i), 0.2 * cb.prior_sigma[i]) << i;
+      EXPECT_NEAR(cb.sigma(i) / cm.sigma(i), 1.0, 0.1) << i;
+      z2_mekf += std::pow((cm.x[i] - delta_true[i]) / cm.sigma(i), 2);
+      z2_batch += std::pow((cb.x[i] - delta_true[i]) / cb.sigma(i), 2);
+    }
+    if (run == 0) {
+      // Without the alignment model the same data are inconsistent with the attitude σ.
+      const batch::BatchResult plain = batch::solve_batch(p.gyro, p.trackers, d.gyro, {}, att, batch_options());
+      EXPECT_GT(plain.attitude_rms, 2.0);
+      EXPECT_LT(b.attitude_rms, 1.3);
+      std::printf("alignment: attitude RMS %.2f without, %.2f with calibration\n", plain.attitude_rms, b.attitude_rms);
+    }
+  }
+  // Σ z² over 8 runs × 3 components is χ²(24): 99.9 % below 51.2.
+  std::printf("alignment: chi2(24) of the estimates: MEKF %.2f, batch %.2f\n", z2_mekf, z2_batch);
+  EXPECT_LT(z2_mekf, 51.2);
+  EXPECT_LT(z2_batch, 51.2);
+  EXPECT_GT(z2_batch, 8.6);  // 0.1 % below: the σ is not too large either
+}
+
 }  // namespace
 }  // namespace hamilton
