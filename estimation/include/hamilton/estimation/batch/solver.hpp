@@ -120,7 +120,7 @@ struct BatchOptions {
   BiasModel bias_model = BiasModel::random_walk;
   /// Length of the bias segments of the random-walk model [s]; 0 (default) gives one bias block per
   /// epoch. With T > 0 the bias is piecewise constant: epoch k belongs to segment
-  /// ⌊(t_k − t_first)/T⌋ (t_first = the first exposure of all the data, so that windows share the
+  /// ⌊(t_k − t_first)/T⌋ (t_first = the first measurement of all the data, so that windows share the
   /// grid; segments without epochs are skipped), each segment has one bias block, the gyro
   /// interval from epoch k to k+1 uses the block of epoch k's segment, and consecutive blocks are
   /// tied by a BiasRandomWalkCost over the time between their first epochs (the random walk
@@ -296,7 +296,7 @@ BatchResult solve_batch(const GyroModel& gyro, std::span<const StarTracker> trac
                         std::span<const GyroSample> samples, std::span<const StarExposure> exposures,
                         std::span<const TrackerAttitude> attitudes, const BatchOptions& options);
 
-/// One window of the batch: the exposures with start ≤ t ≤ end [s] are solved together.
+/// One window of the batch: the measurements (exposures, attitudes) with start ≤ t ≤ end [s] are solved together.
 struct BatchWindow {
   double start = 0.0;
   double end = 0.0;
@@ -333,8 +333,8 @@ struct BatchChunk {
 /// documented on BatchResult::cross and in docs/batch.md. Not thread-safe.
 class WindowedBatch {
  public:
-  /// `t_first`, `t_last`: the first and last exposure time of all the data (they fix the window grid
-  /// and the bias-segment grid). Throws BatchError for invalid models or options (the rules of
+  /// `t_first`, `t_last`: the first and last measurement time of all the data, exposures and tracker
+  /// attitudes (they fix the window grid and the bias-segment grid). Throws BatchError for invalid models or options (the rules of
   /// solve_batch) or a non-finite or decreasing span.
   WindowedBatch(const GyroModel& gyro, std::span<const StarTracker> trackers, const BatchOptions& options,
                 double t_first, double t_last);
