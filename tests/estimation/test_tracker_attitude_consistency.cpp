@@ -381,5 +381,29 @@ TEST(TrackerAttitudeCalibration, MekfAndBatchEstimateATrackerAlignmentFromItsAtt
   EXPECT_GT(z2_batch, 8.6);  // 0.1 % below: the σ is not too large either
 }
 
+TEST(TrackerAttitudeBatch, WindowsOverAttitudesAgreeWithOneWindow) {
+  const SimConfig cfg = attitude_config();
+  const SimData d = simulate(cfg, 81);
+  const std::vector<TrackerAttitude> att = simulate_attitudes(d, 82);
+  const MekfParameters p = params_for(cfg, 1e-4);
+  const batch::BatchResult one = batch::solve_batch(p.gyro, p.trackers, d.gyro, {}, att, batch_options());
+  batch::BatchOptions o = batch_options();
+  o.window_seconds = 300.0;
+  o.window_overlap_seconds = 100.0;
+  const batch::BatchResult win = batch::solve_batch(p.gyro, p.trackers, d.gyro, {}, att, o);
+  ASSERT_GT(win.windows, 1U);
+  ASSERT_EQ(win.epochs.size(), one.epochs.size());
+  EXPECT_EQ(win.cross.size() + 1, win.epochs.size());
+  double worst = 0.0;
+  for (std::size_t k = 0; k < one.epochs.size(); ++k) {
+    const Eigen::Vector3d gap = boxminus(win.epochs[k].q_I_B, one.epochs[k].q_I_B);
+    const Eigen::Matrix3d P = one.epochs[k].P.topLeftCorner<3, 3>();
+    worst = std::max(worst, std::sqrt(gap.dot(P.ldlt().solve(gap))));
+  }
+  // Windows lose the information beyond their ends (docs/batch.md, joins): a fraction of σ.
+  std::printf("windows vs one window: worst %.3g sigma (%zu windows)\n", worst, win.windows);
+  EXPECT_LT(worst, 0.5);
+}
+
 }  // namespace
 }  // namespace hamilton
