@@ -22,6 +22,11 @@
 // The calibration scenario (sensor errors that dataset.json does not declare) runs the batch with
 // and without in-flight calibration (--calibrate gyro,alignment,latency); its bound is the
 // calibrating batch's σ, which includes the calibration's uncertainty.
+// The attitude-output scenario's trackers report only their own QUEST attitudes (anisotropic σ):
+// every estimator against the batch's bound on that data. `stars-vs-attitudes` is the same
+// spacecraft with both outputs of the same exposures: the batch and the smoother on the stars alone
+// and on the attitudes alone, against the bound of the stars (the attitude form carries the same
+// information up to QUEST's linearization, so it should lose almost nothing).
 #include <hamilton/core/rotation.hpp>
 #include <hamilton/sky/catalog.hpp>
 #include <hamilton/io/dataset.hpp>
@@ -153,6 +158,12 @@ app::EstimateResult mekf_from_wrong_attitude(const io::Dataset& data, const Quat
   return r;
 }
 
+// The scenario with every tracker reporting its stars and its own attitude from them.
+sim::Scenario both_outputs(sim::Scenario s) {
+  for (sim::TrackerSimulation& t : s.trackers) t.output = sim::TrackerOutput::both;
+  return s;
+}
+
 std::string machine() {
   std::ifstream in("/proc/cpuinfo");
   std::string line;
@@ -168,7 +179,7 @@ int main(int argc, char** argv) {
   CLI::App app{"hamilton accuracy benchmark: Monte Carlo over the built-in scenarios (writes docs/accuracy.md)"};
   int runs = 20;
   std::vector<std::string> scenarios = {"default", "false-stars", "inertial-hold", "spin", "slew", "tumble",
-                                        "nadir-leo", "calibration"};
+                                        "nadir-leo", "calibration", "attitude-output", "stars-vs-attitudes"};
   std::string out = "docs/accuracy.md";
   std::string command = "scripts/accuracy.sh";
   app.add_option("--runs", runs, "Monte Carlo runs per scenario")->check(CLI::PositiveNumber)->capture_default_str();
@@ -209,18 +220,26 @@ int main(int argc, char** argv) {
           "stars (MEKF and smoother: χ² gating; batch: σ-editing at 4·RMS with a Huber loss).\n"
           "* **time**: the estimator alone per run, mean [s].\n"
           "* `calibration`: the batch without and with `--calibrate gyro,alignment,latency` (the errors are not "
-          "declared); the CRB there is the calibrating batch's σ (docs/calibration.md).\n\n";
+          "declared); the CRB there is the calibrating batch's σ (docs/calibration.md).\n"
+          "* `attitude-output`: trackers that report only their own attitude q_I_S (QUEST of their stars, "
+          "anisotropic σ: the roll about the boresight is the weak axis); `stars-vs-attitudes`: the same exposures "
+          "as stars alone and as attitudes alone, both against the stars' bound.\n\n";
 
     for (const std::string& name : scenarios) {
-      const sim::Scenario base = sim::builtin_scenario(name);
+      const bool versus = name == "stars-vs-attitudes";
+      const sim::Scenario base = versus ? both_outputs(sim::builtin_scenario("attitude-output")) : sim::builtin_scenario(name);
       std::map<std::string, Accumulator> acc;
       // The calibration scenario's errors are not declared: the batch with and without estimating
       // them, the calibrated one giving the bound.
       const bool calibrating = name == "calibration";
+      const bool attitude_only = name == "attitude-output";
       const std::vector<std::string> methods =
-          calibrating ? std::vector<std::string>{"batch", "batch --calibrate"}
-                      : std::vector<std::string>{"mekf", "smoother", "batch", "mekf (wrong init)"};
-      const std::string bound_method = calibrating ? "batch --calibrate" : "batch";
+          calibrating    ? std::vector<std::string>{"batch", "batch --calibrate"}
+          : versus       ? std::vector<std::string>{"batch (stars)", "batch (attitudes)", "smoother (stars)",
+                                                    "smoother (attitudes)"}
+          : attitude_only ? std::vector<std::string>{"mekf", "smoother", "batch"}
+                          : std::vector<std::string>{"mekf", "smoother", "batch", "mekf (wrong init)"};
+      const std::string bound_method = calibrating ? "batch --calibrate" : versus ? "batch (stars)" : "batch";
       Eigen::Vector3d crb_sum = Eigen::Vector3d::Zero();
       std::size_t crb_n = 0;
       std::size_t skipped = 0;
@@ -230,7 +249,7 @@ int main(int argc, char** argv) {
         sim::Scenario s = base;
         if (holds_attitude(s)) s.attitude.q0_I_B = random_rotation(gen);
         const sim::SimulatedDataset sim = sim::simulate(s, catalog, seed);
-        std::size_t star_count = 0;
+        std::size_t star_count = sim.attitudes.size();
         for (const StarExposure& e : sim.exposures) star_count += e.stars.size();
         if (star_count < 10) {
           // A random attitude can keep every tracker on the Sun or the Earth: nothing to estimate.
@@ -241,6 +260,7 @@ int main(int argc, char** argv) {
         data.info = sim.info;
         data.gyro = sim.gyro;
         data.exposures = sim.exposures;
+        data.attitudes = sim.attitudes;
         const fs::path truth = c.tmp / "truth.csv";
         {
           io::TruthWriter w(truth, true);
@@ -261,6 +281,15 @@ int main(int argc, char** argv) {
           try {
             if (m == "mekf (wrong init)") {
               r = mekf_from_wrong_attitude(data, random_rotation(gen));
+            } else if (versus) {
+              // One output of the same exposures: the stars or the attitudes.
+              io::Dataset one = data;
+              const bool stars = m.find("(stars)") != std::string::npos;
+              (stars ? one.attitudes.clear() : one.exposures.clear());
+              app::EstimateOptions o;
+              o.method = app::parse_method(m.substr(0, m.find(' ')));
+              o.collect_residuals = true;
+              r = app::run_estimator(one, o);
             } else {
               app::EstimateOptions o;
               o.method = m == "batch --calibrate" ? app::Method::batch : app::parse_method(m);
@@ -281,7 +310,8 @@ int main(int argc, char** argv) {
             for (const evaluation::EvaluationPoint& p : points) crb_sum += p.sigma_att.cwiseAbs2();
             crb_n += points.size();
           }
-          if (m != "mekf (wrong init)") {
+          // Star rejections: not for the MEKF started by hand, nor for a run on the attitudes alone.
+          if (m != "mekf (wrong init)" && m.find("(attitudes)") == std::string::npos) {
             a.false_total += is_false.size();
             a.true_total += total_stars - is_false.size();
             for (const app::StarVerdict& sr : r.residuals) {
@@ -300,7 +330,10 @@ int main(int argc, char** argv) {
       const Eigen::Vector3d crb = (crb_sum / static_cast<double>(std::max<std::size_t>(crb_n, 1))).cwiseSqrt() * kArcsec;
       const std::size_t used = std::max<std::size_t>(static_cast<std::size_t>(runs) - skipped, 1);
       const auto [lo, hi] = evaluation::mean_nees_interval(used, 3);
-      md << fmt::format("## `{}` — {}\n\n", name, sim::builtin_scenario_description(name));
+      md << fmt::format("## `{}` — {}\n\n", name,
+                        versus ? "the attitude-output spacecraft with both outputs of every exposure: the stars alone "
+                                 "and the trackers' QUEST attitudes alone (CRB: the batch on the stars)"
+                               : sim::builtin_scenario_description(name));
       md << fmt::format("CRB x/y/z: {:.3f} / {:.3f} / {:.3f} arcsec. NEES 95% interval for {} runs: [{:.2f}, {:.2f}].\n\n",
                         crb.x(), crb.y(), crb.z(), used, lo, hi);
       md << "| estimator | RMS x / y / z [″] | σ x / y / z [″] | RMS / CRB (worst axis) | NEES | conv. | recall | false alarms | time [s] |\n";
