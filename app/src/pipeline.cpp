@@ -578,9 +578,16 @@ EstimateResult run_method(const io::DatasetInfo& info, const FilterInputs& corre
 EstimateResult run_calibrating(const io::DatasetInfo& info, const FilterInputs& in, const EstimateOptions& options,
                                const EstimateSink& sink, const ProgressFn& progress) {
   // When the screening finds nothing at the declared values, the calibration cannot change what it
-  // screens out: one run, as without fault detection.
-  if (screening_changes_nothing(info, with_known_calibration(in, info), options, progress)) {
-    return run_method(info, with_known_calibration(in, info), options, sink, progress);
+  // screens out: one run, as without fault detection. That run does not screen again: the batch
+  // takes the screening pass as its own first pass, and the filters, whose monitor would hand the
+  // record back unchanged, run without it (the same data, so the same result).
+  const FilterInputs corrected = with_known_calibration(in, info);
+  const Screening screening = screen_record(info, corrected, options, progress);
+  if (screening.changes_nothing) {
+    if (options.method == Method::batch) return run_batch(info, corrected, options, sink, progress, screening.scan);
+    EstimateOptions unscreened = options;
+    unscreened.fault_detection = false;
+    return run_method(info, corrected, unscreened, sink, progress);
   }
   EstimateOptions first = options;
   first.fault_detection = false;

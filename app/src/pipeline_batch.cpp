@@ -20,6 +20,7 @@
 #include <iterator>
 #include <limits>
 #include <map>
+#include <memory>
 #include <optional>
 #include <tuple>
 #include <utility>
@@ -38,6 +39,8 @@ const char* stage_name(batch::BatchProgress::Stage s) {
   return "batch";
 }
 
+}  // namespace
+
 // What the first pass learns about the record.
 struct RecordScan {
   std::size_t gyro_samples = 0;
@@ -51,6 +54,8 @@ struct RecordScan {
   std::vector<std::pair<std::size_t, FaultKind>> excluded;
   std::vector<FaultEvent> faults;
 };
+
+namespace {
 
 // The first pass, in the MEKF's order (an exposure before the gyro sample whose interval contains
 // it), through the fault monitor when it is on. An exposure the monitor releases was fed before a
@@ -392,15 +397,19 @@ class ChunkWriter {
 
 }  // namespace
 
-bool screening_changes_nothing(const io::DatasetInfo& info, const FilterInputs& in, const EstimateOptions& options,
-                               const ProgressFn& progress) {
-  if (!options.fault_detection) return true;
-  const RecordScan scan = scan_record(info, in, options, progress);
-  return scan.repairs.empty() && scan.excluded.empty() && scan.faults.empty();
+Screening screen_record(const io::DatasetInfo& info, const FilterInputs& in, const EstimateOptions& options,
+                        const ProgressFn& progress) {
+  Screening s;
+  if (!options.fault_detection) return s;
+  auto scan = std::make_shared<const RecordScan>(scan_record(info, in, options, progress));
+  s.changes_nothing = scan->repairs.empty() && scan->excluded.empty() && scan->faults.empty();
+  s.scan = std::move(scan);
+  return s;
 }
 
 EstimateResult run_batch(const io::DatasetInfo& info, const FilterInputs& in, const EstimateOptions& options,
-                         const EstimateSink& sink, const ProgressFn& progress) {
+                         const EstimateSink& sink, const ProgressFn& progress,
+                         const std::shared_ptr<const RecordScan>& given_scan) {
   batch::BatchOptions o = options.batch;
   // rrw = 0 declares a constant bias (docs/dataset-format.md); the random-walk model and its
   // segments need rrw > 0.
@@ -426,7 +435,8 @@ EstimateResult run_batch(const io::DatasetInfo& info, const FilterInputs& in, co
     o.calibration = options.calibration;
     o.window_seconds = 0.0;
   }
-  RecordScan scan = scan_record(info, in, options, progress);
+  // The first pass, unless the caller's screening already made it on these inputs.
+  RecordScan scan = given_scan ? *given_scan : scan_record(info, in, options, progress);
   batch::WindowedBatch solver(info.gyro, info.trackers, o, scan.t_first, scan.t_last);
   const std::vector<batch::BatchWindow>& windows = solver.windows();
   EstimateResult result;

@@ -5,6 +5,7 @@
 
 #include <cstddef>
 #include <functional>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -40,13 +41,26 @@ std::vector<StarVerdict> excluded_verdicts(const StarExposure& exposure, FaultKi
 /// part of the record untrustworthy.
 void report_faults(EstimateResult& result, std::vector<FaultEvent> faults, std::size_t stars_excluded);
 
+/// What the batch's first pass over the record learns (its extent, and what the fault monitor
+/// repaired or excluded); defined in pipeline_batch.cpp.
+struct RecordScan;
+
+/// One screening pass over the inputs, as run_batch's first: whether the fault monitor would leave
+/// the record exactly as it is (no repair, no exclusion, no fault; true without fault detection),
+/// and the pass itself, which a batch on the same inputs and options can reuse instead of
+/// repeating it.
+struct Screening {
+  bool changes_nothing = true;
+  std::shared_ptr<const RecordScan> scan;  // null without fault detection
+};
+Screening screen_record(const io::DatasetInfo& info, const FilterInputs& in, const EstimateOptions& options,
+                        const ProgressFn& progress);
+
 /// The batch method (pipeline_batch.cpp, the only unit of the program that uses the batch solver),
-/// window by window from `in` to `sink` (docs/estimators.md, "Memory").
-// Whether the fault monitor would leave the record exactly as it is (no repair, no exclusion, no
-// fault): one screening pass over the inputs, as run_batch's first (true without fault detection).
-bool screening_changes_nothing(const io::DatasetInfo& info, const FilterInputs& in, const EstimateOptions& options,
-                               const ProgressFn& progress);
+/// window by window from `in` to `sink` (docs/estimators.md, "Memory"). `scan`, when given, is
+/// screen_record's pass over the same inputs with the same options, used instead of a new one.
 EstimateResult run_batch(const io::DatasetInfo& info, const FilterInputs& in, const EstimateOptions& options,
-                         const EstimateSink& sink, const ProgressFn& progress);
+                         const EstimateSink& sink, const ProgressFn& progress,
+                         const std::shared_ptr<const RecordScan>& scan = nullptr);
 
 }  // namespace hamilton::app
