@@ -289,8 +289,15 @@ void validate_segmented(const SegmentedChainInformation& info, const BandedCovar
 
 }  // namespace
 
-SegmentedChainCovariance segmented_chain_covariance(const SegmentedChainInformation& info,
-                                                    const BandedCovarianceOptions& options) {
+namespace {
+
+// The elimination of segmented_chain_covariance, with an optional right-hand side solved along:
+// with the frontier's linear term h (6 × m), each step's h_r ← h_r + Gᵀ h_e (G = −M⁻¹ z_er) and
+// its conditional mean M⁻¹ h_e kept in the rows of the state it eliminates; the backward pass
+// then gives x_e = M⁻¹ h_e + G x_r. `rhs` null: exactly the covariance alone.
+SegmentedChainCovariance segmented_chain_elimination(const SegmentedChainInformation& info,
+                                                     const BandedCovarianceOptions& options, const Eigen::MatrixXd* rhs,
+                                                     Eigen::MatrixXd* solution) {
   validate_segmented(info, options);
   const double tol = options.pivot_tolerance;
   const std::size_t N = info.star.size();
@@ -309,6 +316,18 @@ SegmentedChainCovariance segmented_chain_covariance(const SegmentedChainInformat
   Y.bottomRightCorner<3, 3>() = info.prior;
   Mat<6, 1> origin = Y.diagonal();
   std::size_t segment = 0;
+  // Right-hand side: X's rows of δθ_k and δb_j (3 each).
+  const auto theta_row = [](std::size_t k) { return 3 * static_cast<Eigen::Index>(k); };
+  const auto bias_row = [N](std::size_t j) { return 3 * static_cast<Eigen::Index>(N + j); };
+  Eigen::MatrixXd h, h_next;  // the frontier's linear term (6 × m)
+  if (rhs) {
+    const Eigen::Index m = rhs->cols();
+    solution->resize(rhs->rows(), m);
+    h.resize(6, m);
+    h.topRows<3>() = rhs->middleRows<3>(theta_row(0));
+    h.bottomRows<3>() = rhs->middleRows<3>(bias_row(0));
+    h_next.resize(6, m);
+  }
   for (std::size_t k = 0; k + 1 < N; ++k) {
     const Mat<9, 9>& I = info.interval[k];  // (δθ_k, δθ_{k+1}, δb_{s(k)})
     if (!new_segment[k]) {
@@ -327,6 +346,15 @@ SegmentedChainCovariance segmented_chain_covariance(const SegmentedChainInformat
       Y = eliminate<3>(z, zo, tol, k, G, Minv, origin);
       out.cross[k].topRows<3>() = G;
       out.marginal[k].topLeftCorner<3, 3>() = Minv;
+      if (rhs) {
+        // e = δθ_k, r = (δθ_{k+1}, δb_j): h_e the frontier's attitude rows, h_r the new epoch's
+        // right-hand side and the frontier's bias rows.
+        solution->middleRows<3>(theta_row(k)).noalias() = Minv * h.topRows<3>();
+        h_next.topRows<3>() = rhs->middleRows<3>(theta_row(k + 1));
+        h_next.bottomRows<3>() = h.bottomRows<3>();
+        h_next.noalias() += G.transpose() * h.topRows<3>();
+        h.swap(h_next);
+      }
     } else {
       // z = [δθ_k, δb_j | δθ_{k+1}, δb_{j+1}].
       Mat<12, 12> z = Mat<12, 12>::Zero();
@@ -347,15 +375,52 @@ SegmentedChainCovariance segmented_chain_covariance(const SegmentedChainInformat
       Y = eliminate<6>(z, zo, tol, k, G, Minv, origin);
       out.cross[k] = G;
       out.marginal[k] = Minv;
+      if (rhs) {
+        // e = (δθ_k, δb_j), the whole frontier; r = (δθ_{k+1}, δb_{j+1}), both new.
+        h_next.noalias() = Minv * h;
+        solution->middleRows<3>(theta_row(k)) = h_next.topRows<3>();
+        solution->middleRows<3>(bias_row(segment)) = h_next.bottomRows<3>();
+        h_next.topRows<3>() = rhs->middleRows<3>(theta_row(k + 1));
+        h_next.bottomRows<3>() = rhs->middleRows<3>(bias_row(segment + 1));
+        h_next.noalias() += G.transpose() * h;
+        h.swap(h_next);
+      }
       ++segment;
     }
   }
   {
     const Mat6 X = checked_inverse_factor<6>(Y, origin, tol, "segmented_chain_covariance", N - 1, false);
     out.marginal[N - 1] = symmetric_part<6>(X.transpose() * X);
+    if (rhs) {
+      h_next.noalias() = out.marginal[N - 1] * h;
+      solution->middleRows<3>(theta_row(N - 1)) = h_next.topRows<3>();
+      solution->middleRows<3>(bias_row(segment)) = h_next.bottomRows<3>();
+    }
+  }
+  // x_r of the step being undone (the frontier after it: δθ_{k+1} and its segment's bias).
+  Eigen::MatrixXd x_r;
+  if (rhs) {
+    x_r.resize(6, rhs->cols());
+    x_r.topRows<3>() = solution->middleRows<3>(theta_row(N - 1));
+    x_r.bottomRows<3>() = solution->middleRows<3>(bias_row(segment));
   }
   for (std::size_t k = N - 1; k-- > 0;) {
     const Mat6& S = out.marginal[k + 1];  // Σ_{k+1} = Cov(r)
+    if (rhs) {
+      // Before the covariance pass overwrites G (out.cross[k]).
+      if (!new_segment[k]) {
+        solution->middleRows<3>(theta_row(k)).noalias() += out.cross[k].topRows<3>() * x_r;
+        x_r.topRows<3>() = solution->middleRows<3>(theta_row(k));  // the bias rows stay δb_j
+      } else {
+        --segment;
+        h_next.topRows<3>() = solution->middleRows<3>(theta_row(k));
+        h_next.bottomRows<3>() = solution->middleRows<3>(bias_row(segment));
+        h_next.noalias() += out.cross[k] * x_r;
+        solution->middleRows<3>(theta_row(k)) = h_next.topRows<3>();
+        solution->middleRows<3>(bias_row(segment)) = h_next.bottomRows<3>();
+        x_r = h_next;
+      }
+    }
     if (!new_segment[k]) {
       const Mat<3, 6> G = out.cross[k].topRows<3>();
       const Mat<3, 6> GS = G * S;                     // Cov(δθ_k, x_{k+1})
@@ -381,7 +446,28 @@ SegmentedChainCovariance segmented_chain_covariance(const SegmentedChainInformat
               "the covariance overflowed (the information is too close to singular)");
     }
   }
+  if (rhs && !solution->allFinite()) {
+    fail_pd("segmented_chain_covariance", N, false, "the solution overflowed (the information is too close to singular)");
+  }
   return out;
+}
+
+}  // namespace
+
+SegmentedChainCovariance segmented_chain_covariance(const SegmentedChainInformation& info,
+                                                    const BandedCovarianceOptions& options) {
+  return segmented_chain_elimination(info, options, nullptr, nullptr);
+}
+
+SegmentedChainCovariance segmented_chain_covariance(const SegmentedChainInformation& info, const Eigen::MatrixXd& rhs,
+                                                    Eigen::MatrixXd& solution, const BandedCovarianceOptions& options) {
+  const Eigen::Index rows = 3 * static_cast<Eigen::Index>(info.star.size() + info.segment_begin.size());
+  if (rhs.rows() != rows) {
+    throw BandedShapeError("segmented_chain_covariance: the right-hand side has " + std::to_string(rhs.rows()) +
+                           " rows, expected 3 (N + M) = " + std::to_string(rows));
+  }
+  if (!rhs.allFinite()) throw BandedShapeError("segmented_chain_covariance: the right-hand side is not finite");
+  return segmented_chain_elimination(info, options, &rhs, &solution);
 }
 
 #define HAMILTON_INSTANTIATE_BANDED(n)                                                            \

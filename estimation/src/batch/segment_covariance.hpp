@@ -57,4 +57,14 @@ struct SegmentedChainCovariance {
 SegmentedChainCovariance segmented_chain_covariance(const SegmentedChainInformation& information,
                                                     const BandedCovarianceOptions& options = {});
 
+/// The same, and besides the solution X = T⁻¹ R of T X = R for a right-hand side R of any number
+/// of columns, T the information above, from the same elimination (no second factorization). R
+/// and X have 3 (N + M) rows in the order [δθ_0 … δθ_{N−1}, δb_0 … δb_{M−1}] (3 each); X is
+/// resized to R's shape. The covariance returned is bit for bit that of the overload above. Used
+/// for the batch's calibration border (solver_window.cpp). Throws as above, and BandedShapeError
+/// when R has the wrong number of rows or a non-finite entry.
+SegmentedChainCovariance segmented_chain_covariance(const SegmentedChainInformation& information,
+                                                    const Eigen::MatrixXd& rhs, Eigen::MatrixXd& solution,
+                                                    const BandedCovarianceOptions& options = {});
+
 }  // namespace hamilton::batch::detail

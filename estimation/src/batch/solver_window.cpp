@@ -15,8 +15,6 @@
 #include <ceres/problem.h>
 #include <ceres/solver.h>
 
-#include <Eigen/SparseCholesky>
-#include <Eigen/SparseCore>
 
 #include <algorithm>
 #include <chrono>
@@ -349,8 +347,11 @@ class WindowSolver {
   void covariance(std::vector<BatchEpoch>& epochs, std::vector<Matrix6d>& cross,
                   std::optional<CalibrationEstimate>& calibration) const;
   // The calibration border's elimination (see covariance()); adds its share to cov's blocks.
-  CalibrationEstimate eliminate_calibration(const SegmentedChainInformation& info, const Eigen::MatrixXd& B,
+  // X = T⁻¹ B (segmented_chain_covariance's right-hand side).
+  CalibrationEstimate eliminate_calibration(const Eigen::MatrixXd& B, const Eigen::MatrixXd& X,
                                             const Eigen::MatrixXd& C, SegmentedChainCovariance& cov) const;
+  // The estimates and their covariance blocks into the result.
+  void fill_epochs(SegmentedChainCovariance& cov, std::vector<BatchEpoch>& epochs, std::vector<Matrix6d>& cross) const;
 
   const BatchOptions& options() const { return options_; }
   const std::vector<Eigen::Vector4d>& q() const { return q_; }
@@ -412,8 +413,8 @@ Eigen::Matrix<double, Rows, 3> tangent(const Eigen::Matrix<double, Rows, 4, Eige
 //
 // With calibration, Λ = [[T, B], [Bᵀ, C]]: T the chain above, C the n×n information of c, B the
 // coupling of every epoch's states with c. c is eliminated as an arrow border (docs/batch.md,
-// "Calibration: the covariance"): Σ_cc = (C − Bᵀ T⁻¹ B)⁻¹ with X = T⁻¹ B from one sparse LDLᵀ of
-// T (banded: O(N n)), and each epoch's marginal and cross blocks gain X_k Σ_cc X_jᵀ, the exact
+// "Calibration: the covariance"): Σ_cc = (C − Bᵀ T⁻¹ B)⁻¹ with X = T⁻¹ B solved along the
+// chain's own elimination (O(N n)), and each epoch's marginal and cross blocks gain X_k Σ_cc X_jᵀ, the exact
 // blocks of Λ⁻¹ = T⁻¹ + X Σ_cc Xᵀ.
 void WindowSolver::covariance(std::vector<BatchEpoch>& epochs, std::vector<Matrix6d>& cross,
                               std::optional<CalibrationEstimate>& calibration) const {
@@ -499,8 +500,22 @@ void WindowSolver::covariance(std::vector<BatchEpoch>& epochs, std::vector<Matri
     C.block(p.offset, p.offset, p.size, p.size) += J.transpose() * J;
   }
 
-  SegmentedChainCovariance cov = segmented_chain_covariance(info);
-  if (n > 0) calibration = eliminate_calibration(info, B, C, cov);
+  if (n == 0) {
+    SegmentedChainCovariance cov = segmented_chain_covariance(info);
+    fill_epochs(cov, epochs, cross);
+    return;
+  }
+  // X = T⁻¹ B from the chain's own elimination, along with T's band.
+  Eigen::MatrixXd X;
+  SegmentedChainCovariance cov = segmented_chain_covariance(info, B, X);
+  info = SegmentedChainInformation{};  // not needed any more: its memory goes before the border's
+  calibration = eliminate_calibration(B, X, C, cov);
+  fill_epochs(cov, epochs, cross);
+}
+
+void WindowSolver::fill_epochs(SegmentedChainCovariance& cov, std::vector<BatchEpoch>& epochs,
+                               std::vector<Matrix6d>& cross) const {
+  const std::size_t N = q_.size();
   epochs.resize(N);
   for (std::size_t k = 0; k < N; ++k) {
     epochs[k].t = data_.t[k];
@@ -511,44 +526,11 @@ void WindowSolver::covariance(std::vector<BatchEpoch>& epochs, std::vector<Matri
   cross = std::move(cov.cross);
 }
 
-CalibrationEstimate WindowSolver::eliminate_calibration(const SegmentedChainInformation& info, const Eigen::MatrixXd& B,
+CalibrationEstimate WindowSolver::eliminate_calibration(const Eigen::MatrixXd& B, const Eigen::MatrixXd& X,
                                                         const Eigen::MatrixXd& C, SegmentedChainCovariance& cov) const {
   const std::size_t N = q_.size();
-  const std::size_t M = b_.size();
-  const Eigen::Index dim = 3 * static_cast<Eigen::Index>(N + M);
   const auto theta_row = [](std::size_t k) { return 3 * static_cast<Eigen::Index>(k); };
   const auto bias_row = [N](std::size_t j) { return 3 * static_cast<Eigen::Index>(N + j); };
-  // T as a sparse matrix (upper and lower triangles) in the border's row order.
-  std::vector<Eigen::Triplet<double>> entries;
-  entries.reserve(9 * (N + 8 * N + 4 * M));
-  const auto add = [&entries](Eigen::Index r0, Eigen::Index c0, const auto& block) {
-    for (Eigen::Index r = 0; r < block.rows(); ++r) {
-      for (Eigen::Index c = 0; c < block.cols(); ++c) {
-        if (block(r, c) != 0.0) entries.emplace_back(r0 + r, c0 + c, block(r, c));
-      }
-    }
-  };
-  for (std::size_t k = 0; k < N; ++k) add(theta_row(k), theta_row(k), info.star[k]);
-  for (std::size_t k = 0; k + 1 < N; ++k) {
-    const Eigen::Index rows[3] = {theta_row(k), theta_row(k + 1), bias_row(data_.segment[k])};
-    for (int a = 0; a < 3; ++a) {
-      for (int b = 0; b < 3; ++b) add(rows[a], rows[b], info.interval[k].block<3, 3>(3 * a, 3 * b));
-    }
-  }
-  for (std::size_t j = 0; j + 1 < M; ++j) {
-    const Eigen::Index rows[2] = {bias_row(j), bias_row(j + 1)};
-    for (int a = 0; a < 2; ++a) {
-      for (int b = 0; b < 2; ++b) add(rows[a], rows[b], info.walk[j].block<3, 3>(3 * a, 3 * b));
-    }
-  }
-  add(bias_row(0), bias_row(0), info.prior);
-  Eigen::SparseMatrix<double> T(dim, dim);
-  T.setFromTriplets(entries.begin(), entries.end());
-  Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> ldlt(T);
-  if (ldlt.info() != Eigen::Success) {
-    throw NotPositiveDefiniteError("the attitude-and-bias information is not positive definite", 0, false);
-  }
-  const Eigen::MatrixXd X = ldlt.solve(B);  // T⁻¹ B
   Eigen::MatrixXd S = C - B.transpose() * X;
   S = 0.5 * (S + S.transpose()).eval();
   const Eigen::LDLT<Eigen::MatrixXd> s_ldlt(S);
