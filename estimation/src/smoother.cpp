@@ -148,30 +148,48 @@ struct AugNominal {
   Eigen::MatrixXd P;
 };
 
+// J P Jᵀ for J = diag(J₃, I): only the attitude rows and columns change.
+void transport_attitude(const Eigen::Matrix3d& J3, Eigen::MatrixXd& P) {
+  P.topRows<3>() = (J3 * P.topRows<3>()).eval();
+  P.leftCols<3>() = (P.leftCols<3>() * J3.transpose()).eval();
+}
+
 // rts_step over the augmented state (the file comment of smoother.hpp): the same recursion, with
-// the calibration's tangent vector Euclidean.
-AugNominal aug_rts_step(const AugNominal& filtered, const AugNominal& pred, const Eigen::MatrixXd& Phi,
-                        const AugNominal& next) {
+// the calibration's tangent vector Euclidean, written for the structure of a constant c. The
+// augmented transition is Φₐ = [[Φ, Ψ], [0, I]] and Qₐ has no c rows, so the predicted covariance's
+// c columns are those of Φₐ P_k, and the gain C = P_k Φₐᵀ P_pred⁻¹ has the c rows [0 I] exactly
+// (the smoothed c is the later one: a constant). Only its 6 state rows C_x are solved for, and
+// C ΔP Cᵀ is assembled from C_x ΔP: 6 right-hand sides instead of 6 + n, and no (6 + n)³ products.
+AugNominal aug_rts_step(const AugNominal& filtered, const AugNominal& pred, const Matrix6d& Phi,
+                        const Eigen::Ref<const Eigen::MatrixXd>& Psi, const AugNominal& next) {
   const Eigen::Index N = filtered.P.rows();
   const Eigen::Index n = N - 6;
   Eigen::VectorXd d(N);
   d.head<3>() = boxminus(next.q, pred.q);
   d.segment<3>(3) = next.b - pred.b;
   d.tail(n) = next.c - pred.c;
-  Eigen::MatrixXd Jin = Eigen::MatrixXd::Identity(N, N);
-  Jin.topLeftCorner<3, 3>() = right_jacobian_inverse(Eigen::Vector3d(d.head<3>()));
-  const Eigen::MatrixXd P_next = Jin * next.P * Jin.transpose();
+  Eigen::MatrixXd D = next.P;  // P_next − P_pred, P_next carried to the prediction's tangent space
+  transport_attitude(right_jacobian_inverse(Eigen::Vector3d(d.head<3>())), D);
+  D -= pred.P;
+  // The state columns of Φₐ P_k, and C_xᵀ = P_pred⁻¹ (Φₐ P_k)[:, x].
+  Eigen::MatrixXd Gx(N, 6);
+  Gx.topRows<6>().noalias() = Phi * filtered.P.topLeftCorner<6, 6>();
+  Gx.topRows<6>().noalias() += Psi * filtered.P.bottomLeftCorner(n, 6);
+  Gx.bottomRows(n) = filtered.P.bottomLeftCorner(n, 6);
   const Eigen::LDLT<Eigen::MatrixXd> ldlt(pred.P);
-  const Eigen::MatrixXd C = ldlt.solve(Phi * filtered.P).transpose();
-  const Eigen::VectorXd dx = C * d;
-  Eigen::MatrixXd P = filtered.P + C * (P_next - pred.P) * C.transpose();
+  const Eigen::MatrixXd Cx = ldlt.solve(Gx).transpose();  // 6 × N
+  const Vector6d dx = Cx * d;
+  const Eigen::MatrixXd CxD = Cx * D;  // 6 × N: the state rows of C ΔP
+  Eigen::MatrixXd P = filtered.P;
+  P.topLeftCorner<6, 6>().noalias() += CxD * Cx.transpose();
+  P.topRightCorner(6, n) += CxD.rightCols(n);
+  P.bottomLeftCorner(n, 6) += CxD.rightCols(n).transpose();
+  P.bottomRightCorner(n, n) += D.bottomRightCorner(n, n);
   AugNominal out;
   out.q = boxplus(filtered.q, Eigen::Vector3d(dx.head<3>()));
-  out.b = filtered.b + dx.segment<3>(3);
-  out.c = filtered.c + dx.tail(n);
-  Eigen::MatrixXd Jout = Eigen::MatrixXd::Identity(N, N);
-  Jout.topLeftCorner<3, 3>() = right_jacobian(Eigen::Vector3d(dx.head<3>()));
-  P = Jout * P * Jout.transpose();
+  out.b = filtered.b + dx.tail<3>();
+  out.c = filtered.c + d.tail(n);
+  transport_attitude(right_jacobian(Eigen::Vector3d(dx.head<3>())), P);
   out.P = 0.5 * (P + P.transpose());
   return out;
 }
@@ -224,10 +242,7 @@ std::vector<SmoothedEpoch> RtsSmoother::smooth_calibrated() const {
       pred.P.topLeftCorner<6, 6>() = r1.P_pred;
       pred.P.topRightCorner(6, n) = Eigen::Map<const Eigen::MatrixXd>(base1 + 7 * n + n * n, 6, n);
       pred.P.bottomLeftCorner(n, 6) = pred.P.topRightCorner(6, n).transpose();
-      Eigen::MatrixXd Phi = Eigen::MatrixXd::Identity(N, N);
-      Phi.topLeftCorner<6, 6>() = r1.Phi;
-      Phi.topRightCorner(6, n) = Eigen::Map<const Eigen::MatrixXd>(base1 + 13 * n + n * n, 6, n);
-      next = aug_rts_step(filtered, pred, Phi, next);
+      next = aug_rts_step(filtered, pred, r1.Phi, Eigen::Map<const Eigen::MatrixXd>(base1 + 13 * n + n * n, 6, n), next);
     }
     out[k] = to_out(records_[k].t, next);
   }
