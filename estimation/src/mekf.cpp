@@ -177,9 +177,37 @@ void Mekf::refresh_calibration() {
   }
 }
 
+// A calibrating filter brings P_xc and the cross terms of P up to date only at measurement epochs
+// (c is constant and has no process noise, so nothing is lost by deferring them). Between two
+// epochs state_.P is the 6-state propagation alone, P̃ = Φ P₀ Φᵀ + Q (covariance_step), state_.P_xc
+// stays X₀ (its value at the last epoch), and calibration_step only accumulates the transition's
+// calibration columns F = Φ_xc since the epoch; with Φ = Φ_since_epoch the augmented transition
+// [[Φ, F], [0, I]] gives
+//   P_xc = Φ X₀ + F P_cc,   P = P̃ + Φ X₀ Fᵀ + F X₀ᵀ Φᵀ + F P_cc Fᵀ = P̃ + sym(P_xc Fᵀ + F (Φ X₀)ᵀ)
+// (sym(M) = (M + Mᵀ)/2). current_calibrated_covariance() forms them; process_group() stores them into state_ (the
+// group's updates then work on the true values, and its epoch starts the next interval with
+// Φ = I, F = 0); state() and the gyro epochs report them; set_state() goes back.
+namespace {
+
+void current_calibrated_covariance(const MekfState& s, const Matrix6d& phi_T, Matrix6d& P, Eigen::MatrixXd& P_xc) {
+  const Eigen::MatrixXd& F = s.Phi_xc_since_epoch;
+  const Eigen::MatrixXd Y = phi_T.transpose() * s.P_xc;  // Φ X₀
+  P_xc = Y;
+  P_xc.noalias() += F * s.P_cc;
+  Matrix6d D;
+  D.noalias() = P_xc * F.transpose();
+  D.noalias() += F * Y.transpose();
+  P = s.P + 0.5 * (D + D.transpose());
+}
+
+}  // namespace
+
 MekfState Mekf::state() const {
   MekfState s = state_;
   s.Phi_since_epoch = phi_T_.transpose();
+  if (calibrating_ && state_.status == MekfStatus::initialized) {
+    current_calibrated_covariance(state_, phi_T_, s.P, s.P_xc);
+  }
   return s;
 }
 
@@ -211,7 +239,22 @@ void Mekf::set_state(const MekfState& s) {
     }
   }
   state_ = s;  // not renormalized: a resumed run must reproduce the original bit for bit
-  if (calibrating_) refresh_calibration();
+  if (calibrating_) {
+    refresh_calibration();
+    // Back to the deferred form (state()): X₀ = Φ⁻¹ (P_xc − F P_cc) and P̃ = P − sym(P_xc Fᵀ + F (Φ X₀)ᵀ),
+    // so that the next epoch's values are the given ones propagated. Exact (nothing to undo) when
+    // F = 0 and Φ = I, as after initialize() or at a measurement epoch.
+    const bool at_epoch = (s.Phi_xc_since_epoch.array() == 0.0).all() && s.Phi_since_epoch == Matrix6d::Identity();
+    if (s.status == MekfStatus::initialized && !at_epoch) {
+      const Eigen::MatrixXd& F = s.Phi_xc_since_epoch;
+      const Eigen::MatrixXd Y = s.P_xc - F * s.P_cc;  // Φ X₀
+      Matrix6d D;
+      D.noalias() = s.P_xc * F.transpose();
+      D.noalias() += F * Y.transpose();
+      state_.P = s.P - 0.5 * (D + D.transpose());
+      state_.P_xc = s.Phi_since_epoch.partialPivLu().solve(Y);
+    }
+  }
   phi_T_ = s.Phi_since_epoch.transpose();
   phi_bottom_is_0_I_ = bottom_rows_are_0_I(s.Phi_since_epoch);
   t_last_gyro_ = s.t;
@@ -397,6 +440,10 @@ void Mekf::emit_gyro_epoch() {
   e.q_I_B = canonical(state_.q_I_B);
   e.bias_B = state_.bias_B;
   e.P = state_.P;
+  if (calibrating_) {
+    Eigen::MatrixXd P_xc;
+    current_calibrated_covariance(state_, phi_T_, e.P, P_xc);
+  }
   e.q_pred_I_B = e.q_I_B;
   e.bias_pred_B = e.bias_B;
   e.P_pred = e.P;
@@ -569,6 +616,15 @@ void Mekf::process_group(const std::vector<Pending>& group) {
   if (state_.status != MekfStatus::initialized) {
     if (!initialize_from_group(g)) return;
   } else {
+    if (calibrating_) {
+      // The deferred calibration terms, now (state()): this group ends with an epoch, which resets
+      // Φ and F, so the updates work on the true values from here on.
+      Matrix6d P;
+      Eigen::MatrixXd P_xc;
+      current_calibrated_covariance(state_, phi_T_, P, P_xc);
+      state_.P = P;
+      state_.P_xc = std::move(P_xc);
+    }
     record_prediction(g);
     reinitialize_if_uncertain(g);
   }
@@ -879,43 +935,25 @@ void symmetrize(Eigen::MatrixXd& P) { P = 0.5 * (P + P.transpose()).eval(); }
 }  // namespace
 
 void Mekf::calibration_step(const ErrorTransitionBlocks& tr, const Eigen::Vector3d& omega_hat_B) {
-  // The augmented transition is [[Φ, Φ_xc], [0, I]] with Φ the 6-state one (already applied to P
-  // by covariance_step) and Φ_xc = [Γ 0; 0 0], Γ = ∂δθ(t+Δt)/∂k = −Φ_θb ∂ω_B/∂k: the gyro error
+  // The augmented transition of a step is [[Φ, Φ_xc], [0, I]] with Φ the 6-state one (applied to
+  // P̃ by covariance_step) and Φ_xc = [Γ 0; 0 0], Γ = ∂δθ(t+Δt)/∂k = −Φ_θb ∂ω_B/∂k: the gyro error
   // enters the attitude error like the bias does (δθ̇ = −[ω̂]× δθ − δb + (∂ω_B/∂k) δk, a constant
-  // input over the step; Markley & Crassidis 2014 ch. 6 for the MEKF, Pittelkau 2001 for the augmented
-  // calibration states). Then, with X = P_xc:
-  //   P ← Φ P Φᵀ + Q + Φ X Φ_xcᵀ + Φ_xc Xᵀ Φᵀ + Φ_xc P_cc Φ_xcᵀ,   X ← Φ X + Φ_xc P_cc.
-  // Once per gyro sample: the products are tiny, so they are coefficient-based (lazyProduct) and
-  // write into preallocated matrices; Eigen's blocked GEMM, which it picks for these sizes, costs
-  // more in set-up than the arithmetic.
-  Eigen::MatrixXd& X = state_.P_xc;
-  Eigen::MatrixXd& Z = cal_scratch_;  // Φ X
-  Z.topRows<3>().noalias() = tr.A.lazyProduct(X.topRows<3>());
-  Z.topRows<3>().noalias() += tr.B.lazyProduct(X.bottomRows<3>());
-  Z.bottomRows<3>() = X.bottomRows<3>();
-  // Φ_xc of the product of transitions: Φ F + Φ_xc. F's bottom rows are zero (set_state() checks
-  // it), so only its attitude rows change: A F_θ (+ Γ below).
+  // input over the step; Markley & Crassidis 2014 ch. 6 for the MEKF, Pittelkau 2001 for the
+  // augmented calibration states). P_xc and P's cross terms follow at the next epoch from the
+  // product of these transitions (state() above), so a step only accumulates its calibration
+  // columns: F ← Φ F + Φ_xc. F's bottom rows are zero (set_state() checks it), so only its
+  // attitude rows change: A F_θ + Γ.
   Eigen::MatrixXd& F = state_.Phi_xc_since_epoch;
-  X.topRows<3>().noalias() = tr.A.lazyProduct(F.topRows<3>());  // X is overwritten below
-  F.topRows<3>() = X.topRows<3>();
+  Eigen::MatrixXd& Z = cal_scratch_;
+  Z.topRows<3>().noalias() = tr.A.lazyProduct(F.topRows<3>());
+  F.topRows<3>() = Z.topRows<3>();
   if (const auto g = cal_layout_.gyro()) {
     // ∂ω_B/∂k = −R_B_G A(k̂)⁻¹ W(ω̄), ω̄ = A(k̂)⁻¹ ω̃_c the corrected gyro-frame rate (models.hpp),
     // recovered from the corrected body rate (the mean one of a coning step).
     const Eigen::Vector3d omega_bar_G = coeffs_.R_B_G.transpose() * (omega_hat_B + state_.bias_B);
     const Matrix39d Gam = (tr.B * rate_matrix_) * gyro_error_rate_matrix(omega_bar_G);  // −Φ_θb G
-    const Eigen::Index o = *g;
-    const Eigen::Matrix<double, 6, 9> Zk = Z.middleCols<9>(o);
-    Eigen::Matrix<double, 6, 9> Yk = Zk;  // Φ X_k + Φ_xc,k P_kk
-    Yk.topRows<3>().noalias() += Gam.lazyProduct(state_.P_cc.block<9, 9>(o, o));
-    // P += Y_k Γ̃ᵀ + Γ̃ Z_kᵀ with Γ̃ = [Γ; 0]: the three cross terms above.
-    Matrix6d D = Matrix6d::Zero();
-    D.leftCols<3>() = Yk * Gam.transpose();
-    D.topRows<3>() += Gam * Zk.transpose();
-    state_.P += 0.5 * (D + D.transpose());
-    Z.topRows<3>().noalias() += Gam.lazyProduct(state_.P_cc.middleRows(o, 9));
-    F.block<3, 9>(0, o) += Gam;
+    F.block<3, 9>(0, *g) += Gam;
   }
-  X = Z;
 }
 
 void Mekf::correlate_quest_with_calibration(const Group& g, const std::vector<bool>& outlier) {
