@@ -996,6 +996,7 @@ void Mekf::update_with_stars_calibrated(Group& g) {
   const Eigen::Vector3d omega_B = rate_matrix_ * last_omega_G_ - state_.bias_B;
   Eigen::MatrixXd Pf;
   Eigen::Matrix<double, Eigen::Dynamic, 2> PHt(N, 2), LPHt(N, 2), K(N, 2);
+  Eigen::Matrix<double, Eigen::Dynamic, 4> U(N, 4), V(N, 4);
   Eigen::VectorXd dx(N);
   for (const ExposureStars& ex : g.exposures) {
     Quaternion q = state_.q_I_B;
@@ -1038,10 +1039,15 @@ void Mekf::update_with_stars_calibrated(Group& g) {
       }
       K.noalias() = PHt * S_inv;
       dx.noalias() = K * r.y;
-      Pf.noalias() -= K.lazyProduct(PHt.transpose());  // L P
-      times_Ht(Pf, LPHt);
-      Pf.noalias() -= LPHt.lazyProduct(K.transpose());
-      Pf.noalias() += (var * K).lazyProduct(K.transpose());
+      // The Joseph form as one rank-4 correction: L P = P − K (P Hᵀ)ᵀ, and its P Hᵀ columns
+      // L P Hᵀ = P Hᵀ − K (H P Hᵀ)ᵀ without forming L P; then L P Lᵀ + σ² K Kᵀ =
+      // P − K (P Hᵀ)ᵀ − (L P Hᵀ − σ² K) Kᵀ = P − U Vᵀ with U = [K, L P Hᵀ − σ² K], V = [P Hᵀ, K].
+      LPHt.noalias() = PHt - K * HPHt.transpose();
+      U.leftCols<2>() = K;
+      U.rightCols<2>() = LPHt - var * K;
+      V.leftCols<2>() = PHt;
+      V.rightCols<2>() = K;
+      Pf.noalias() -= U.lazyProduct(V.transpose());
       for (Eigen::Index j = 0; j < N; ++j) {
         for (Eigen::Index i = j + 1; i < N; ++i) Pf(i, j) = Pf(j, i) = 0.5 * (Pf(i, j) + Pf(j, i));
       }
