@@ -236,7 +236,8 @@ namespace {
 template <typename OnEpochs, typename OnExcluded>
 void run_mekf(const io::DatasetInfo& info, const MekfParameters& params, const EstimateOptions& options,
               const FilterInputs& in, const ProgressFn& progress, OnEpochs&& on_epochs, OnExcluded&& on_excluded,
-              std::vector<FaultEvent>& faults, std::optional<CalibrationEstimate>& calibration) {
+              std::vector<FaultEvent>& faults, std::optional<CalibrationEstimate>& calibration,
+              bool& screening_changed) {
   Mekf filter(params);
   std::optional<FaultMonitor> monitor;
   if (options.fault_detection) monitor.emplace(monitor_parameters(info, options));
@@ -257,11 +258,14 @@ void run_mekf(const io::DatasetInfo& info, const MekfParameters& params, const E
     take_outside(filter, drained.outside);
     if (!drained.epochs.empty() || !drained.outside.empty()) on_epochs(drained);
   };
+  screening_changed = false;
   const auto drain_monitor = [&] {
     for (ScreenedItem& item : monitor->take_output()) {
       if (item.kind == ScreenedItem::Kind::gyro) {
+        screening_changed = screening_changed || item.repaired;
         use_gyro(item.gyro);
       } else if (item.excluded) {
+        screening_changed = true;
         on_excluded(item);
       } else {
         filter.add_exposure(item.exposure);
@@ -302,6 +306,7 @@ void run_mekf(const io::DatasetInfo& info, const MekfParameters& params, const E
     monitor->finish();
     drain_monitor();
     faults = monitor->events();
+    screening_changed = screening_changed || !faults.empty();
   }
   filter.finish();
   drained.epochs = filter.take_epochs();
@@ -347,9 +352,14 @@ void collect_records(const std::vector<MeasurementRecord>& records, const Estima
   }
 }
 
-// The MEKF, or the smoother over its forward pass, from `in` to `sink`.
+// The MEKF, or the smoother over its forward pass, from `in` to `sink`. For the smoother,
+// `proceed` (when given) is asked after the forward pass, before any row is written, whether the
+// fault monitor changed anything (a repair, an exclusion, a fault); if it answers false the run
+// stops there, `completed` is false and the result is empty.
 EstimateResult run_filter_or_smoother(const io::DatasetInfo& info, const FilterInputs& in, const EstimateOptions& options,
-                                      const EstimateSink& sink, const ProgressFn& progress) {
+                                      const EstimateSink& sink, const ProgressFn& progress,
+                                      const std::function<bool(bool)>& proceed = {}, bool* completed = nullptr) {
+  if (completed) *completed = true;
   EstimateResult result;
   MekfParameters params = mekf_parameters(info, options.mekf);
   const bool smoother = options.method == Method::smoother;
@@ -365,6 +375,7 @@ EstimateResult run_filter_or_smoother(const io::DatasetInfo& info, const FilterI
   RowQueue rows(sink, result);
   std::size_t measurement_epochs = 0;
   std::vector<FaultEvent> faults;
+  bool screening_changed = false;
   std::size_t stars_excluded = 0;
   const auto on_excluded = [&](const ScreenedItem& item) {
     stars_excluded += item.exposure.stars.size();
@@ -398,7 +409,11 @@ EstimateResult run_filter_or_smoother(const io::DatasetInfo& info, const FilterI
       if (options.at == OutputTimes::gyro && !drained.at_gyro_time(e.t)) continue;
       rows.push(make_row(e.t, e.q_I_B, e.bias_B, e.P));
     }
-  }, on_excluded, faults, filtered_calibration);
+  }, on_excluded, faults, filtered_calibration, screening_changed);
+  if (smoother && proceed && !proceed(screening_changed)) {
+    if (completed) *completed = false;
+    return EstimateResult{};
+  }
   if (measurement_epochs == 0 || (smoother ? rts.size() == 0 : rows.empty())) {
     throw std::invalid_argument(
         "no star exposure could initialize the filter (need an exposure with at least two usable, "
@@ -578,12 +593,29 @@ EstimateResult run_method(const io::DatasetInfo& info, const FilterInputs& corre
 EstimateResult run_calibrating(const io::DatasetInfo& info, const FilterInputs& in, const EstimateOptions& options,
                                const EstimateSink& sink, const ProgressFn& progress) {
   // When the screening finds nothing at the declared values, the calibration cannot change what it
-  // screens out: one run, as without fault detection. That run does not screen again: the batch
-  // takes the screening pass as its own first pass, and the filters, whose monitor would hand the
-  // record back unchanged, run without it (the same data, so the same result).
+  // screens out: one run, as without fault detection, and the screening is done once. The batch
+  // takes the screening pass as its own first pass; the MEKF, which writes rows as it goes, runs
+  // after it without the monitor (which would hand the record back unchanged: the same data, so the
+  // same result); the smoother screens in its own run and decides before its backward pass.
   const FilterInputs corrected = with_known_calibration(in, info);
-  const Screening screening = screen_record(info, corrected, options, progress);
-  if (screening.changes_nothing) {
+  if (options.method == Method::smoother) {
+    // The smoother writes no row before its backward pass, so its own run screens: when the monitor
+    // changed nothing, that run is the result (residuals are held until then: the run may be discarded).
+    std::vector<StarVerdict> held;
+    EstimateSink holding = sink;
+    if (sink.residual) holding.residual = [&held](const StarVerdict& v) { held.push_back(v); };
+    bool completed = false;
+    EstimateResult once = run_filter_or_smoother(
+        info, corrected, options, holding, progress,
+        [&](bool changed) {
+          if (changed) return false;
+          for (const StarVerdict& v : held) sink.residual(v);
+          held = {};
+          return true;
+        },
+        &completed);
+    if (completed) return once;
+  } else if (const Screening screening = screen_record(info, corrected, options, progress); screening.changes_nothing) {
     if (options.method == Method::batch) return run_batch(info, corrected, options, sink, progress, screening.scan);
     EstimateOptions unscreened = options;
     unscreened.fault_detection = false;
