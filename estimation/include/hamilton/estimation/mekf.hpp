@@ -154,9 +154,8 @@ enum class MekfStatus {
   initialized,    ///< attitude, bias and P are valid
 };
 
-/// The complete state needed to resume a run: set_state(state()) followed by the data after
-/// state().t reproduces the original run exactly (with samples_per_step = 1); a calibrating filter
-/// to rounding (it forms P_xc and P's calibration terms at measurement epochs, mekf.cpp).
+/// The complete state needed to resume a run: set_state(state()) followed by the data after state().t
+/// reproduces the original run exactly (samples_per_step = 1; a calibrating filter to rounding, mekf.cpp).
 struct MekfState {
   MekfStatus status = MekfStatus::no_data;
   double t = 0.0;                                      ///< [s] time of the estimate
