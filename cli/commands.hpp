@@ -22,5 +22,7 @@ void add_evaluate(CLI::App& app, Registry& registry);
 void add_estimate(CLI::App& app, Registry& registry);
 /// `hamilton simulate SCENARIO --out DIR [--seed N]`: the sensor simulator (docs/simulator.md).
 void add_simulate(CLI::App& app, Registry& registry);
+/// `hamilton import --mapping MAP.json --out DIR`: exported telemetry CSV to a dataset (docs/import.md).
+void add_import(CLI::App& app, Registry& registry);
 
 }  // namespace hamilton::cli

@@ -17,6 +17,7 @@ int main(int argc, char** argv) {
   hamilton::cli::add_estimate(app, registry);
   hamilton::cli::add_evaluate(app, registry);
   hamilton::cli::add_simulate(app, registry);
+  hamilton::cli::add_import(app, registry);
 
   try {
     app.parse(argc, argv);

@@ -198,6 +198,13 @@ struct ImportedDataset {
 /// options (max_gap_periods not > 1).
 ImportedDataset import_telemetry(const ImportMapping& mapping, const ImportOptions& options = {});
 
+/// Writes `data` into `dir` (created if missing) as a hamilton-dataset/1: dataset.json, gyro.csv
+/// and tracker_attitudes.csv, staged in one OutputSet (stage_dataset) and published together by
+/// commit_all, dataset.json last: the directory holds either the previous files or all the new
+/// ones. Throws std::invalid_argument for data the dataset writers refuse, std::system_error for
+/// file system errors (nothing is published then).
+void write_imported(const std::filesystem::path& dir, const ImportedDataset& data);
+
 /// The report as text, one line per step and one indented line per listed row.
 std::string format_import_report(const ImportReport& report);
 
