@@ -12,6 +12,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <fstream>
 #include <functional>
 #include <map>
 #include <numbers>
@@ -186,22 +187,33 @@ struct SourceSpec {
   std::function<void(std::vector<double>&, SourceReport&)> check;
 };
 
+// The column names of line 1, read on their own (the CSV reader checks them again).
+std::vector<std::string> header_names(const std::filesystem::path& file) {
+  std::ifstream in(file, std::ios::binary);
+  std::string line;
+  if (!std::getline(in, line) || line.size() > csv::kMaxLineLength) return {};
+  if (!line.empty() && line.back() == '\r') line.pop_back();
+  std::vector<std::string> names;
+  std::size_t begin = 0;
+  for (;;) {
+    const std::size_t comma = line.find(',', begin);
+    names.push_back(line.substr(begin, comma - begin));
+    if (comma == std::string::npos) break;
+    begin = comma + 1;
+  }
+  return names;
+}
+
 std::vector<Row> read_source(const SourceSpec& spec, const TimeMapping& time, const ImportOptions& opt,
                              SourceReport& report) {
   report.source = spec.name;
   report.file = spec.file.string();
   report.period = spec.period.value_or(0.0);
   csv::Reader r = csv::Reader::open(spec.file);
-  std::vector<std::string> used = spec.columns;
-  if (time.format == TimeFormat::gps_week_seconds) {
-    used.push_back(time.week_column);
-    used.push_back(time.seconds_column);
-  } else {
-    used.push_back(time.column);
-  }
-  // Empty fields are read, so that they are reported as invalid values of their row (and can be
-  // dropped) rather than as a malformed file.
-  r.read_header({.required = {}, .optional = {}, .allow_extra = true, .may_be_empty = used});
+  // Empty fields are accepted by the CSV layer in every column: in an imported column an empty
+  // value is an invalid value of its row (an error, or dropped with drop_invalid), and columns the
+  // mapping does not name are not read at all (one export file often feeds several sources).
+  r.read_header({.required = {}, .optional = {}, .allow_extra = true, .may_be_empty = header_names(spec.file)});
   const std::size_t header_line = r.line();
   std::vector<std::size_t> cols;
   for (const std::string& name : spec.columns) {
@@ -334,8 +346,10 @@ Quaternion tracker_quaternion(const TrackerSource& s, const std::vector<double>&
 // The whole UTC second at or before `first` (as an ISO string): a readable epoch for which every
 // t of the dataset is ≥ 0.
 std::string epoch_before(const sky::Instant& first) {
-  std::string s = first.to_utc_iso(0);
-  if (sky::Instant::from_utc_iso(s).seconds_since(first) > 0) s = first.plus_seconds(-1.0).to_utc_iso(0);
+  // Truncating the 9-digit form floors, unless those 9 digits rounded up to the next second.
+  auto floor_second = [](const sky::Instant& x) { return x.to_utc_iso(9).substr(0, 19).append("Z"); };
+  std::string s = floor_second(first);
+  if (sky::Instant::from_utc_iso(s).seconds_since(first) > 0) s = floor_second(first.plus_seconds(-0.5));
   return s;
 }
 
