@@ -424,10 +424,12 @@ ImportedDataset import_telemetry(const ImportMapping& m, const ImportOptions& op
     SourceReport& rep = out.report.sources[k];
     std::vector<double> t;
     t.reserve(rows[k].size());
-    for (const Row& r : rows[k]) t.push_back(r.when.seconds_since(epoch));
+    // Rounded to the nanosecond: the instants resolve ~1e-11 s, so the rounding loses nothing
+    // real, and a time written 00:00:00.200Z becomes the double nearest 0.2 instead of
+    // 0.1999999999999988 (the two-part Julian date's rounding).
+    for (const Row& r : rows[k]) t.push_back(std::round(r.when.seconds_since(epoch) * 1e9) / 1e9);
     for (std::size_t i = 1; i < t.size(); ++i) {
-      // Distinct instants closer than the resolution of a double at this t (~1e-11 s for a day)
-      // would become equal times of the dataset.
+      // Distinct instants less than half a nanosecond apart become equal times of the dataset.
       if (!(t[i] > t[i - 1])) {
         throw InputError(rep.file, rows[k][i].line,
                          fmt::format("time {} cannot be told from that of line {} in seconds since the epoch {}",
@@ -470,6 +472,8 @@ ImportedDataset import_telemetry(const ImportMapping& m, const ImportOptions& op
   info.gyro_file = "gyro.csv";
   info.gyro = m.gyro;
   info.trackers = m.trackers;
+  info.stars_file.reset();  // attitude solutions only: the export has no star vectors
+  info.attitudes_file = "tracker_attitudes.csv";
   return out;
 }
 

@@ -1,13 +1,14 @@
 // Writing an imported dataset: through the dataset writers (stage_dataset), all files or none.
 #include <hamilton/io/import.hpp>
 
-#include <stdexcept>
+#include <hamilton/io/atomic_file.hpp>
 
 namespace hamilton::io {
 
-void write_imported(const std::filesystem::path&, const ImportedDataset&) {
-  // Until io has tracker_attitudes.csv (branch att-io), there is no file to write the attitudes to.
-  throw std::logic_error("writing tracker_attitudes.csv is not available in this build");
+void write_imported(const std::filesystem::path& dir, const ImportedDataset& data) {
+  OutputSet outputs;
+  stage_dataset(outputs, dir, data.info, data.gyro, {}, data.attitudes);
+  outputs.commit_all();
 }
 
 }  // namespace hamilton::io

@@ -157,3 +157,9 @@ set_tests_properties(cli.file_abuse PROPERTIES TIMEOUT 600)
 hamilton_add_test(test_cli_calibration test_cli_calibration.cpp LIBS hamilton::hamilton nlohmann_json::nlohmann_json)
 target_compile_definitions(test_cli_calibration PRIVATE HAMILTON_CLI="$<TARGET_FILE:hamilton_cli>")
 add_dependencies(test_cli_calibration hamilton_cli)
+
+# `hamilton import`: the example exports to datasets, bad input refused with nothing written.
+hamilton_add_test(test_cli_import test_cli_import.cpp LIBS hamilton::hamilton nlohmann_json::nlohmann_json)
+target_compile_definitions(test_cli_import PRIVATE HAMILTON_CLI="$<TARGET_FILE:hamilton_cli>"
+                           HAMILTON_EXAMPLES_DIR="${PROJECT_SOURCE_DIR}/data/examples/import")
+add_dependencies(test_cli_import hamilton_cli)

@@ -11,6 +11,7 @@
 
 #include "testing/temp_dir.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -373,6 +374,80 @@ TEST(ImportExamples, ObcGpsAcrossTheLeapSecondNeedsSort) {
   // counted twice would shift every later sample by 1 s off the 0.1 s grid's count.
   for (std::size_t i = 0; i < d.gyro.size(); ++i) EXPECT_NEAR(d.gyro[i].t, 0.1 * static_cast<double>(i), 1e-6) << i;
   EXPECT_EQ(d.attitudes.size(), 162u);
+}
+
+
+TEST(ImportExamples, TheImportedDatasetIsWrittenAtomicallyAndLoadsBack) {
+  const io::ImportMapping m = io::read_mapping(fs::path(HAMILTON_EXAMPLES_DIR) / "obc_gps_mapping.json");
+  const io::ImportedDataset d = import_telemetry(m, {.sort = true});
+  TempDir dir("import_write");
+  const fs::path out = dir.path / "obc";
+  io::write_imported(out, d);
+  const io::Dataset back = io::load_dataset(out);
+  EXPECT_FALSE(back.info.stars_file.has_value());
+  ASSERT_TRUE(back.info.attitudes_file.has_value());
+  EXPECT_EQ(back.info.epoch, "2016-12-31T23:59:40Z");
+  ASSERT_EQ(back.gyro.size(), d.gyro.size());
+  for (std::size_t i = 0; i < d.gyro.size(); ++i) {
+    EXPECT_EQ(back.gyro[i].t, d.gyro[i].t);
+    EXPECT_EQ(back.gyro[i].omega_G, d.gyro[i].omega_G);
+  }
+  ASSERT_EQ(back.attitudes.size(), d.attitudes.size());
+  for (std::size_t i = 0; i < d.attitudes.size(); ++i) {
+    EXPECT_EQ(back.attitudes[i].t, d.attitudes[i].t);
+    EXPECT_EQ(back.attitudes[i].tracker, d.attitudes[i].tracker);
+    EXPECT_LT(error_angle(back.attitudes[i].q_I_S, d.attitudes[i].q_I_S), 1e-15);
+    // The export's per-row sigma (6, 6, 40 arcsec) is kept, not replaced by the declared default.
+    EXPECT_NEAR(std::sqrt(back.attitudes[i].cov_S(2, 2)), 40.0 * std::numbers::pi / 648000.0, 1e-18);
+  }
+}
+
+
+// The imported attitudes agree with the imported rates (example 1: one tracker, q_S_I scalar-first
+// and deg/s in the export) and with each other (example 2: two trackers): an independent check of
+// the conventions, since a conjugation or an order mix-up would put the body's motion in the wrong
+// frame. Noise: (6, 6, 40) arcsec per tracker axis; over 10 s the body turns 0.64°.
+TEST(ImportExamples, TheImportedAttitudesAgreeWithTheRatesAndWithEachOther) {
+  constexpr double kArcsec = std::numbers::pi / 648000.0;
+  {
+    const io::ImportedDataset d =
+        import_telemetry(io::read_mapping(fs::path(HAMILTON_EXAMPLES_DIR) / "ground_station_mapping.json"));
+    const Quaternion q_B_S = d.info.trackers[0].q_B_S;
+    ASSERT_EQ(d.attitudes.size(), d.gyro.size());
+    for (const bool conjugated : {false, true}) {
+      auto body = [&](std::size_t i) {
+        const Quaternion q = conjugated ? d.attitudes[i].q_I_S.conjugate() : d.attitudes[i].q_I_S;
+        return q * q_B_S.conjugate();
+      };
+      double worst = 0.0;
+      for (std::size_t i = 0; i + 50 < 200; i += 25) {
+        ASSERT_EQ(d.attitudes[i + 50].t, d.gyro[i + 50].t);
+        Quaternion q = body(i);
+        for (std::size_t j = i + 1; j <= i + 50; ++j) q = propagate(q, d.gyro[j].omega_G, d.gyro[j].t - d.gyro[j - 1].t);
+        worst = std::max(worst, error_angle(q, body(i + 50)));
+      }
+      if (conjugated) {
+        EXPECT_GT(worst, 3000 * kArcsec);  // the test would see a wrong convention
+      } else {
+        EXPECT_LT(worst, 3 * std::sqrt(2.0) * 40 * kArcsec);
+      }
+    }
+  }
+  {
+    const io::ImportedDataset d = import_telemetry(
+        io::read_mapping(fs::path(HAMILTON_EXAMPLES_DIR) / "obc_gps_mapping.json"), {.sort = true});
+    const Quaternion m1 = d.info.trackers[0].q_B_S, m2 = d.info.trackers[1].q_B_S;
+    ASSERT_EQ(d.attitudes.size() % 2, 0u);
+    for (std::size_t i = 0; i < d.attitudes.size(); i += 2) {
+      const TrackerAttitude& a = d.attitudes[i];
+      const TrackerAttitude& b = d.attitudes[i + 1];
+      ASSERT_EQ(a.t, b.t);
+      ASSERT_EQ(a.tracker, 0u);
+      ASSERT_EQ(b.tracker, 1u);
+      EXPECT_LT(error_angle(a.q_I_S * m1.conjugate(), b.q_I_S * m2.conjugate()), 3 * std::sqrt(2.0) * 40 * kArcsec)
+          << a.t;
+    }
+  }
 }
 
 }  // namespace

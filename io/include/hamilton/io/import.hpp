@@ -18,7 +18,7 @@
 //     norm must be within quaternion_norm_tolerance of 1, else the row is invalid).
 //   * per-row attitude σ (optional columns): rad, deg or arcsec → rad; cov_S = diag(σ²).
 //   * times → sky instants → SI seconds since the dataset epoch, leap seconds counted (TAI − UTC
-//     from ERFA's table): iso8601_utc ("YYYY-MM-DDThh:mm:ss[.f]Z", second 60 only inside a real
+//     from ERFA's table), rounded to the nanosecond: iso8601_utc ("YYYY-MM-DDThh:mm:ss[.f]Z", second 60 only inside a real
 //     leap second, which is then converted exactly); gps_week_seconds (GPS = TAI − 19 s: the GPS
 //     epoch 1980-01-06T00:00:00Z plus week·604800 + seconds SI seconds; no rollover: full
 //     weeks); seconds_since_epoch (SI seconds after a given UTC epoch); unix_seconds (POSIX time,
