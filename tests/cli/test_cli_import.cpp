@@ -77,6 +77,27 @@ TEST(ImportCli, TheGpsExampleNeedsSortAndThenBecomesADataset) {
   EXPECT_NEAR(d.gyro.back().t, 40.0, 1e-6);  // 40 SI seconds across the leap second
 }
 
+// From the export to an estimate in two commands: every method runs on the imported dataset, and
+// the fit statistic (3 dof per tracker attitude, the σ the mapping declares) is near 1, which a
+// wrong unit, quaternion order or direction would break by orders of magnitude.
+TEST(ImportCli, TheImportedExamplesAreEstimatedByEveryMethod) {
+  TempDir t("cli_import");
+  const fs::path a = t.path / "pass";
+  ASSERT_EQ(hamilton("import --mapping " + q(kExamples / "ground_station_mapping.json") + " --out " + q(a)).code, 0);
+  const fs::path b = t.path / "obc";
+  ASSERT_EQ(hamilton("import --mapping " + q(kExamples / "obc_gps_mapping.json") + " --sort --out " + q(b)).code, 0);
+  for (const fs::path& dir : {a, b}) {
+    for (const std::string method : {"mekf", "smoother", "batch"}) {
+      const CliRun r = hamilton("estimate " + q(dir) + " --method " + method + " --json --out " + q(dir / (method + ".csv")), true);
+      ASSERT_EQ(r.code, 0) << dir << " " << method << ": " << r.output;
+      const nlohmann::json d = nlohmann::json::parse(r.out)["datasets"][0];
+      EXPECT_GT(d["attitudes_used"].get<int>(), 100) << dir << " " << method;
+      EXPECT_GT(d["fit"]["normalized_rms"].get<double>(), 0.7) << dir << " " << method;
+      EXPECT_LT(d["fit"]["normalized_rms"].get<double>(), 1.3) << dir << " " << method;
+    }
+  }
+}
+
 TEST(ImportCli, BadInputIsRefusedWithFileLineAndNothingIsWritten) {
   TempDir t("cli_import");
   copy_ground_station(t.path, 50,
