@@ -307,8 +307,9 @@ class ChunkWriter {
     for (const StarExposure& e : data.exposures()) {
       if (e.t >= until) break;
       stars += e.stars.size();
-      while (k + 1 < chunk.epochs.size() && chunk.epochs[k].t < e.t) ++k;
-      if (chunk.epochs.empty() || chunk.epochs[k].t != e.t) continue;
+      // Its epoch: the last at or before it, within batch::kEpochMergeSeconds (merged times).
+      while (k + 1 < chunk.epochs.size() && chunk.epochs[k + 1].t <= e.t) ++k;
+      if (chunk.epochs.empty() || !(e.t >= chunk.epochs[k].t && e.t - chunk.epochs[k].t < batch::kEpochMergeSeconds)) continue;
       verdicts(e, attitude_at_exposure(chunk.epochs[k], e.tracker, data.gyro()), edit_of, log);
     }
     // Counted once per star, as the map's keys are.
@@ -320,8 +321,9 @@ class ChunkWriter {
     for (const TrackerAttitude& a : data.attitudes()) {
       if (a.t >= until) break;
       const std::size_t index = rank[{a.t, a.tracker}]++;
-      while (k + 1 < chunk.epochs.size() && chunk.epochs[k].t < a.t) ++k;
-      if (chunk.epochs.empty() || chunk.epochs[k].t != a.t) continue;
+      // Its epoch: the last at or before it, within batch::kEpochMergeSeconds (merged times).
+      while (k + 1 < chunk.epochs.size() && chunk.epochs[k + 1].t <= a.t) ++k;
+      if (chunk.epochs.empty() || !(a.t >= chunk.epochs[k].t && a.t - chunk.epochs[k].t < batch::kEpochMergeSeconds)) continue;
       attitude_verdict(a, index, chunk.epochs[k], data.gyro(), attitude_edit_of, log);
     }
     if (!options_.collect_residuals) return;

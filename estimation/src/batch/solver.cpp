@@ -157,7 +157,7 @@ bool usable(const StarObservation& s) {
 detail::PreparedData prepare(std::span<const StarExposure* const> sorted,
                              std::span<const TrackerAttitude* const> sorted_attitudes,
                              std::span<const StarTracker> trackers, const GyroModel& gyro,
-                             const BatchOptions& options) {
+                             std::span<const GyroSample> samples, const BatchOptions& options) {
   detail::PreparedData d;
   for (const StarTracker& tr : trackers) d.q_B_S.push_back(tr.q_B_S);
   if (options.calibration.any()) {
@@ -167,13 +167,26 @@ detail::PreparedData prepare(std::span<const StarExposure* const> sorted,
                                    ? options.calibration_prior_mean
                                    : Eigen::VectorXd::Zero(d.calibration.size());
   }
-  // The epochs: the distinct times of both kinds, merged.
-  for (const StarExposure* e : sorted) d.t.push_back(e->t);
-  for (const TrackerAttitude* a : sorted_attitudes) d.t.push_back(a->t);
-  std::sort(d.t.begin(), d.t.end());
-  d.t.erase(std::unique(d.t.begin(), d.t.end()), d.t.end());
+  // The epochs: the times of both kinds, merged; times closer than kEpochMergeSeconds to an
+  // epoch's first time join it (a gyro interval of 1e-7 s would carry ~1/dt information and
+  // break the covariance).
+  std::vector<double> times;
+  for (const StarExposure* e : sorted) times.push_back(e->t);
+  for (const TrackerAttitude* a : sorted_attitudes) times.push_back(a->t);
+  std::sort(times.begin(), times.end());
+  for (const double t : times) {
+    if (d.t.empty() || !(t - d.t.back() < kEpochMergeSeconds)) d.t.push_back(t);
+  }
+  // The epoch of time t: the last epoch at or before it.
   const auto epoch_of = [&d](double t) {
-    return static_cast<std::size_t>(std::lower_bound(d.t.begin(), d.t.end(), t) - d.t.begin());
+    return static_cast<std::size_t>(std::upper_bound(d.t.begin(), d.t.end(), t) - d.t.begin()) - 1;
+  };
+  // A measurement off its epoch's time is moved there with the gyro rate: q_I_B(t_m) =
+  // q_I_B(t_e) ⊗ Exp(ω_B (t_m − t_e)). The bias is not known yet; its share is |b|·dt < 1e-9 rad.
+  const auto body_step = [&](std::size_t k, double t_m) {
+    const Eigen::Vector3d omega =
+        latency_body_rate(gyro, samples, d.t[k], Eigen::Matrix3d::Zero(), Eigen::Vector3d::Zero());
+    return Exp(Eigen::Vector3d(omega * (t_m - d.t[k])));
   };
   for (std::size_t i = 0; i < sorted_attitudes.size(); ++i) {
     const TrackerAttitude* a = sorted_attitudes[i];
@@ -181,6 +194,13 @@ detail::PreparedData prepare(std::span<const StarExposure* const> sorted,
     p.epoch = epoch_of(a->t);
     p.tracker = a->tracker;
     p.m = a;
+    p.at_epoch = *a;
+    if (a->t != d.t[p.epoch]) {
+      // q_I_S(t_m) = q_I_B(t_e) ⊗ Δ ⊗ q_B_S, so q_I_B(t_e) ⊗ q_B_S = q_I_S(t_m) ⊗ q_B_S* ⊗ Δ* ⊗ q_B_S.
+      const Quaternion& q_B_S = d.q_B_S[a->tracker];
+      p.at_epoch.q_I_S =
+          (a->q_I_S * q_B_S.conjugate() * body_step(p.epoch, a->t).conjugate() * q_B_S).normalized();
+    }
     for (std::size_t j = i; j-- > 0 && sorted_attitudes[j]->t == a->t;) {
       if (sorted_attitudes[j]->tracker == a->tracker) ++p.index;
     }
@@ -206,6 +226,13 @@ detail::PreparedData prepare(std::span<const StarExposure* const> sorted,
       s.index = i;
       s.obs = &e->stars[i];
       s.sigma = s.obs->sigma == 0.0 ? tr.sigma : s.obs->sigma;
+      s.t = e->t;
+      s.b_S = s.obs->b_S;
+      if (e->t != d.t[s.epoch] && s.b_S.allFinite()) {
+        // b_S = R_S_B Δᵀ R_B_I(t_e) r_I at t_m; at t_e: R_S_B Δ R_B_S b_S.
+        const Quaternion& q_B_S = d.q_B_S[e->tracker];
+        s.b_S = rotate(q_B_S.conjugate(), rotate(body_step(s.epoch, e->t), rotate(q_B_S, s.obs->b_S)));
+      }
       if (usable(s.observation())) d.stars.push_back(s);
     }
   }
@@ -290,7 +317,7 @@ InitialGuess initialize(const GyroModel& gyro, std::span<const StarTracker> trac
       std::vector<VectorPair> pairs;
       for (std::size_t i = data.star_begin[k]; i < data.star_begin[k + 1]; ++i) {
         const PreparedStar& s = data.stars[i];
-        pairs.push_back(VectorPair{rotate(data.q_B_S[s.tracker], s.obs->b_S), s.obs->r_I, s.sigma});
+        pairs.push_back(VectorPair{rotate(data.q_B_S[s.tracker], s.b_S), s.obs->r_I, s.sigma});
       }
       if (pairs.size() >= 2) {
         try {
@@ -300,7 +327,7 @@ InitialGuess initialize(const GyroModel& gyro, std::span<const StarTracker> trac
       }
       if (!q[k] && data.attitude_begin[k] < data.attitude_begin[k + 1]) {
         const PreparedAttitude& a = data.attitudes[data.attitude_begin[k]];
-        q[k] = (a.m->q_I_S.normalized() * data.q_B_S[a.tracker].conjugate()).normalized();
+        q[k] = (a.at_epoch.q_I_S.normalized() * data.q_B_S[a.tracker].conjugate()).normalized();
       }
     }
   }
@@ -557,7 +584,7 @@ struct WindowedBatch::Impl {
         pending.edits.push_back(std::move(r));
       }
     }
-    detail::PreparedData data = prepare(part, apart, trackers, gyro, options);
+    detail::PreparedData data = prepare(part, apart, trackers, gyro, samples, options);
     assign_bias_blocks(data, options, t_first);
     const std::span<const GyroSample> range = sample_range(samples, data.t.front(), data.t.back());
     if (options.progress) {

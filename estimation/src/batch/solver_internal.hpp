@@ -19,8 +19,10 @@ struct PreparedStar {
   std::size_t index = 0;       // index in its exposure
   const StarObservation* obs = nullptr;
   double sigma = 0.0;          // > 0
-  /// The observation with the resolved σ (and without its identifier).
-  StarObservation observation() const { return StarObservation{obs->b_S, obs->r_I, sigma, {}}; }
+  double t = 0.0;              // the exposure's own time [s] (EditRecord::t; within kEpochMergeSeconds of the epoch)
+  Eigen::Vector3d b_S = Eigen::Vector3d::Zero();  // obs->b_S moved to the epoch's time (== obs->b_S at the epoch's time)
+  /// The observation at the epoch's time, with the resolved σ (and without its identifier).
+  StarObservation observation() const { return StarObservation{b_S, obs->r_I, sigma, {}}; }
 };
 
 /// One tracker attitude solution (validated before; in the caller's span, which outlives the solve).
@@ -28,14 +30,15 @@ struct PreparedAttitude {
   std::size_t epoch = 0;       // index into PreparedData::t (window-local)
   std::size_t tracker = 0;
   std::size_t index = 0;       // rank among the attitudes of this tracker at this time (EditRecord::index)
-  const TrackerAttitude* m = nullptr;
+  const TrackerAttitude* m = nullptr;  // as given (its own time m->t: EditRecord::t)
+  TrackerAttitude at_epoch;    // *m moved to the epoch's time (a copy of *m at the epoch's time): what the costs use
 };
 
 /// The data of one window: epochs in increasing time, stars grouped by epoch, and the bias block
 /// of every epoch. Bias block j holds epochs [segment_begin[j], segment_begin[j+1]): one block per
 /// epoch (random walk, bias_segment_seconds = 0), one per segment, or one in all (constant).
 struct PreparedData {
-  std::vector<double> t;                       // distinct measurement times [s] (stars and attitudes)
+  std::vector<double> t;                       // epoch times [s]: measurement times merged within kEpochMergeSeconds
   std::vector<Quaternion> q_B_S;               // the mounting of every tracker
   std::vector<PreparedStar> stars;             // sorted by epoch
   std::vector<std::size_t> star_begin;         // stars of epoch k: [star_begin[k], star_begin[k+1])

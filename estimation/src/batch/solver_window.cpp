@@ -171,9 +171,9 @@ class WindowSolver {
       const PreparedAttitude& a = data_.attitudes[i];
       const Quaternion& q_B_S = data_.q_B_S[a.tracker];
       if (cal_star_) {
-        attitudes_[i] = std::make_unique<CalibratedTrackerAttitudeCost>(q_B_S, *a.m, omega[a.epoch]);
+        attitudes_[i] = std::make_unique<CalibratedTrackerAttitudeCost>(q_B_S, a.at_epoch, omega[a.epoch]);
       } else {
-        attitudes_[i] = std::make_unique<TrackerAttitudeCost>(q_B_S, *a.m);
+        attitudes_[i] = std::make_unique<TrackerAttitudeCost>(q_B_S, a.at_epoch);
       }
     }
   }
@@ -215,9 +215,9 @@ class WindowSolver {
     const Quaternion q = Quaternion::from_xyzw(q_[a.epoch][0], q_[a.epoch][1], q_[a.epoch][2], q_[a.epoch][3]).normalized();
     Eigen::Vector3d r;
     evaluate_attitude(i, r, nullptr);
-    if (!cal_star_) return tracker_attitude_residual(q, data_.q_B_S[a.tracker], *a.m).y;
+    if (!cal_star_) return tracker_attitude_residual(q, data_.q_B_S[a.tracker], a.at_epoch).y;
     // The cost's whitening undone: L is lower triangular and invertible.
-    return TrackerAttitudeCost(data_.q_B_S[a.tracker], *a.m).sqrt_info().triangularView<Eigen::Lower>().solve(r);
+    return TrackerAttitudeCost(data_.q_B_S[a.tracker], a.at_epoch).sqrt_info().triangularView<Eigen::Lower>().solve(r);
   }
 
   // Re-preintegrates every interval whose first-order bias (and gyro-error) correction has grown
@@ -742,7 +742,7 @@ void solve_window(const GyroModel& gyro, std::span<const GyroSample> samples, co
     }
     const PreparedAttitude& a = data.attitudes[i - S];
     EditRecord e;
-    e.t = data.t[a.epoch];
+    e.t = a.m->t;  // its own time (the program's residual log matches it)
     e.tracker = a.tracker;
     e.index = a.index;
     e.normalized_residual = rho[i];
@@ -762,7 +762,7 @@ void solve_window(const GyroModel& gyro, std::span<const GyroSample> samples, co
     } else {
       const PreparedStar& s = data.stars[i];
       EditRecord e;
-      e.t = data.t[s.epoch];
+      e.t = s.t;
       e.tracker = s.tracker;
       e.index = s.index;
       e.star_id = s.obs->star_id;

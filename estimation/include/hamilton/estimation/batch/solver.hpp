@@ -183,9 +183,20 @@ struct BatchOptions {
   std::function<void(const BatchProgress&)> progress;
 };
 
+/// Measurement times closer than this [s] share one epoch (docs/batch.md, "Epochs"). Times are
+/// grouped in increasing order: an epoch starts at the earliest time not yet assigned and takes
+/// every time t with t − t_epoch < kEpochMergeSeconds (strictly; a time exactly this far after the
+/// epoch starts the next one), so |t_m − t_epoch| < kEpochMergeSeconds for every measurement. A
+/// measurement at t_m in the epoch at t_e is modelled at its own time: q_I_B(t_m) = q_I_B(t_e) ⊗
+/// Exp(ω_B (t_m − t_e)), ω_B the gyro rate at t_e (latency_body_rate with the nominal model and zero
+/// bias; the bias's share |b|·1 µs is below 1e-9 rad for |b| ≤ 1e-3 rad/s). Without the merge two
+/// measurements 1e-7 s apart make a gyro interval whose information (~1/dt) swamps the rest and
+/// the covariance fails to cancellation. Data without such close times are unaffected.
+inline constexpr double kEpochMergeSeconds = 1e-6;
+
 /// The estimate at one time.
 struct BatchEpoch {
-  double t = 0.0;                                     ///< [s]
+  double t = 0.0;                                     ///< [s] the epoch's (earliest) measurement time
   Quaternion q_I_B = Quaternion::identity();          ///< attitude, canonical sign (w ≥ 0)
   Eigen::Vector3d bias_B = Eigen::Vector3d::Zero();   ///< gyro bias in B [rad/s]
   /// Covariance of [δθ; δb] about (q_I_B, bias_B) [rad², rad²/s, rad²/s²], symmetric PSD. When
