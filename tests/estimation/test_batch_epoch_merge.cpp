@@ -74,10 +74,11 @@ Data shifted(const SimData& d, double dt_star, double dt_att) {
   return out;
 }
 
-batch::BatchResult solve(const SimData& d, const Data& data) {
+batch::BatchResult solve(const SimData& d, const Data& data, double edit_sigma = 0.0) {
   MekfParameters p = params_for(d.cfg, 1e-4);
   batch::BatchOptions o;
   o.bias_model = batch::BiasModel::random_walk;
+  o.edit_sigma = edit_sigma;
   return batch::solve_batch(p.gyro, p.trackers, d.gyro, data.exposures, data.attitudes, o);
 }
 
@@ -131,6 +132,42 @@ TEST(BatchEpochMerge, MeasurementBeforeTheOthersStartsTheEpoch) {
     const double sigma = std::sqrt(ref.epochs[k].P.topLeftCorner<3, 3>().diagonal().minCoeff());
     EXPECT_LT(boxminus(ref.epochs[k].q_I_B, moved).norm(), 2e-3 * sigma) << k;
   }
+}
+
+TEST(BatchEpochMerge, EditsOfMergedMeasurementsKeepTheirOwnTimes) {
+  // One attitude (1e-7 s after its epoch) and one star of tracker 1 (1e-9 s after it) made 100σ
+  // wrong: both are edited, and their records carry the measurement's time, not the epoch's.
+  const SimData d = simulate(config(), 14);
+  Data data = shifted(d, 1e-9, 1e-7);
+  TrackerAttitude& a = data.attitudes[10];
+  a.q_I_S = a.q_I_S * Exp(Eigen::Vector3d(1e-3, 0.0, 0.0));
+  StarExposure* e1 = nullptr;
+  for (StarExposure& e : data.exposures) {
+    if (e.tracker == 1 && e.t > 20.0) {
+      e1 = &e;
+      break;
+    }
+  }
+  ASSERT_NE(e1, nullptr);
+  const Eigen::Vector3d b = e1->stars[2].b_S;
+  e1->stars[2].b_S = (b + 5e-3 * any_perpendicular(b)).normalized();
+  const batch::BatchResult r = solve(d, data, 4.0);
+  ASSERT_EQ(r.edits.size(), 2u);
+  bool star = false, attitude = false;
+  for (const batch::EditRecord& ed : r.edits) {
+    if (ed.kind == batch::EditedMeasurement::tracker_attitude) {
+      attitude = true;
+      EXPECT_EQ(ed.t, a.t);
+      EXPECT_EQ(ed.tracker, 0u);
+    } else {
+      star = true;
+      EXPECT_EQ(ed.t, e1->t);
+      EXPECT_EQ(ed.tracker, 1u);
+      EXPECT_EQ(ed.index, 2u);
+    }
+  }
+  EXPECT_TRUE(star && attitude);
+  EXPECT_EQ(r.epochs.size(), d.exposures.size() / 2);
 }
 
 TEST(BatchEpochMerge, AtTheToleranceTimesAreSeparateEpochs) {
