@@ -52,6 +52,21 @@ Nominal rts_step(const Nominal& filtered, const Nominal& pred, const Matrix6d& P
   return out;
 }
 
+// Where the parts of one epoch's calibration record start (smoother.hpp, cal_stride()).
+struct CalOffsets {
+  explicit CalOffsets(Eigen::Index n)
+      : P_xc(n), P_cc(7 * n), P_xc_pred(7 * n + n * (n + 1) / 2), Phi_xc(13 * n + n * (n + 1) / 2) {}
+  Eigen::Index c = 0, P_xc, P_cc, P_xc_pred, Phi_xc;
+};
+
+// The symmetric P_cc from its lower triangle stored by columns.
+void unpack_symmetric(const double* tri, Eigen::Ref<Eigen::MatrixXd> S) {
+  const Eigen::Index n = S.rows();
+  for (Eigen::Index j = 0; j < n; ++j) {
+    for (Eigen::Index i = j; i < n; ++i) S(i, j) = S(j, i) = *tri++;
+  }
+}
+
 SmoothedEpoch to_output(double t, const Nominal& n) {
   SmoothedEpoch e;
   e.t = t;
@@ -92,10 +107,12 @@ CalibrationEstimate RtsSmoother::calibration() const {
     e.covariance = cal_prior_sigma_.array().square().matrix().asDiagonal();
     return e;
   }
-  const double* base = cal_data_.data() + (records_.size() - 1) * cal_stride();
+  const double* base = cal_at(records_.size() - 1);
   const Eigen::Index n = cal_n_;
-  e.x = Eigen::Map<const Eigen::VectorXd>(base, n);
-  e.covariance = Eigen::Map<const Eigen::MatrixXd>(base + 7 * n, n, n);
+  const CalOffsets o(n);
+  e.x = Eigen::Map<const Eigen::VectorXd>(base + o.c, n);
+  e.covariance.resize(n, n);
+  unpack_symmetric(base + o.P_cc, e.covariance);
   return e;
 }
 
@@ -116,14 +133,24 @@ void RtsSmoother::add(const MekfEpoch& epoch) {
         c->Phi_xc.cols() != n) {
       throw SmootherError("RtsSmoother::add: the epoch's calibration part does not match the smoother's layout");
     }
-    const std::size_t at = cal_data_.size();
-    cal_data_.resize(at + cal_stride());
-    double* base = cal_data_.data() + at;
-    Eigen::Map<Eigen::VectorXd>(base, n) = c->c;
-    Eigen::Map<Eigen::MatrixXd>(base + n, 6, n) = c->P_xc;
-    Eigen::Map<Eigen::MatrixXd>(base + 7 * n, n, n) = c->P_cc;
-    Eigen::Map<Eigen::MatrixXd>(base + 7 * n + n * n, 6, n) = c->P_xc_pred;
-    Eigen::Map<Eigen::MatrixXd>(base + 13 * n + n * n, 6, n) = c->Phi_xc;
+    if (!(c->Phi_xc.bottomRows<3>().array() == 0.0).all()) {
+      throw SmootherError("RtsSmoother::add: the bias rows of the epoch's Phi_xc must be zero");
+    }
+    const std::size_t per = cal_block_epochs();
+    if (cal_size_ == cal_blocks_.size() * per) {
+      cal_blocks_.push_back(std::make_unique_for_overwrite<double[]>(per * cal_stride()));
+    }
+    double* base = cal_blocks_[cal_size_ / per].get() + (cal_size_ % per) * cal_stride();
+    ++cal_size_;
+    const CalOffsets o(n);
+    Eigen::Map<Eigen::VectorXd>(base + o.c, n) = c->c;
+    Eigen::Map<Eigen::MatrixXd>(base + o.P_xc, 6, n) = c->P_xc;
+    double* tri = base + o.P_cc;
+    for (Eigen::Index j = 0; j < n; ++j) {
+      for (Eigen::Index i = j; i < n; ++i) *tri++ = c->P_cc(i, j);
+    }
+    Eigen::Map<Eigen::MatrixXd>(base + o.P_xc_pred, 6, n) = c->P_xc_pred;
+    Eigen::Map<Eigen::MatrixXd>(base + o.Phi_xc, 3, n) = c->Phi_xc.topRows<3>();
   }
   EpochRecord r;
   r.t = epoch.t;
@@ -142,16 +169,30 @@ namespace {
 
 // The augmented nominal state and covariance of [δθ; δb; δc].
 struct AugNominal {
+  explicit AugNominal(Eigen::Index N) : c(N - 6), P(N, N) {}
   Quaternion q = Quaternion::identity();
   Eigen::Vector3d b = Eigen::Vector3d::Zero();
   Eigen::VectorXd c;
   Eigen::MatrixXd P;
 };
 
-// J P Jᵀ for J = diag(J₃, I): only the attitude rows and columns change.
-void transport_attitude(const Eigen::Matrix3d& J3, Eigen::MatrixXd& P) {
-  P.topRows<3>() = (J3 * P.topRows<3>()).eval();
-  P.leftCols<3>() = (P.leftCols<3>() * J3.transpose()).eval();
+// The work matrices of one backward step, sized once for the whole pass: the pass allocates
+// nothing per epoch.
+struct AugWork {
+  explicit AugWork(Eigen::Index N)
+      : d(N), D(N, N), pred_P(N, N), Gx(N, 6), CxT(N, 6), Cx(6, N), CxD(6, N), P(N, N), rows(3, N), cols(N, 3),
+        ldlt(N) {}
+  Eigen::VectorXd d;
+  Eigen::MatrixXd D, pred_P, Gx, CxT, Cx, CxD, P, rows, cols;
+  Eigen::LDLT<Eigen::MatrixXd> ldlt;
+};
+
+// J P Jᵀ for J = diag(J₃, I): only the attitude rows and columns change (through w.rows, w.cols).
+void transport_attitude(const Eigen::Matrix3d& J3, Eigen::MatrixXd& P, AugWork& w) {
+  w.rows.noalias() = J3 * P.topRows<3>();
+  P.topRows<3>() = w.rows;
+  w.cols.noalias() = P.leftCols<3>() * J3.transpose();
+  P.leftCols<3>() = w.cols;
 }
 
 // rts_step over the augmented state (the file comment of smoother.hpp): the same recursion, with
@@ -160,38 +201,44 @@ void transport_attitude(const Eigen::Matrix3d& J3, Eigen::MatrixXd& P) {
 // c columns are those of Φₐ P_k, and the gain C = P_k Φₐᵀ P_pred⁻¹ has the c rows [0 I] exactly
 // (the smoothed c is the later one: a constant). Only its 6 state rows C_x are solved for, and
 // C ΔP Cᵀ is assembled from C_x ΔP: 6 right-hand sides instead of 6 + n, and no (6 + n)³ products.
-AugNominal aug_rts_step(const AugNominal& filtered, const AugNominal& pred, const Matrix6d& Phi,
-                        const Eigen::Ref<const Eigen::MatrixXd>& Psi, const AugNominal& next) {
+// Ψ's bias rows are zero (the gyro error enters through the attitude), so only its 3 attitude rows
+// Ψ_θ are used. `pred_P` is the predicted covariance, `next` the smoothed k+1 on entry and the
+// smoothed k on return.
+void aug_rts_step(const AugNominal& filtered, const Quaternion& pred_q, const Eigen::Vector3d& pred_b,
+                  const Eigen::MatrixXd& pred_P, const Matrix6d& Phi, const Eigen::Ref<const Eigen::MatrixXd>& Psi_att,
+                  AugNominal& next, AugWork& w) {
   const Eigen::Index N = filtered.P.rows();
   const Eigen::Index n = N - 6;
-  Eigen::VectorXd d(N);
-  d.head<3>() = boxminus(next.q, pred.q);
-  d.segment<3>(3) = next.b - pred.b;
-  d.tail(n) = next.c - pred.c;
-  Eigen::MatrixXd D = next.P;  // P_next − P_pred, P_next carried to the prediction's tangent space
-  transport_attitude(right_jacobian_inverse(Eigen::Vector3d(d.head<3>())), D);
-  D -= pred.P;
+  Eigen::VectorXd& d = w.d;
+  d.head<3>() = boxminus(next.q, pred_q);
+  d.segment<3>(3) = next.b - pred_b;
+  d.tail(n) = next.c - filtered.c;  // the predicted c is the filtered one
+  Eigen::MatrixXd& D = w.D;  // P_next − P_pred, P_next carried to the prediction's tangent space
+  D = next.P;
+  transport_attitude(right_jacobian_inverse(Eigen::Vector3d(d.head<3>())), D, w);
+  D -= pred_P;
   // The state columns of Φₐ P_k, and C_xᵀ = P_pred⁻¹ (Φₐ P_k)[:, x].
-  Eigen::MatrixXd Gx(N, 6);
+  Eigen::MatrixXd& Gx = w.Gx;
   Gx.topRows<6>().noalias() = Phi * filtered.P.topLeftCorner<6, 6>();
-  Gx.topRows<6>().noalias() += Psi * filtered.P.bottomLeftCorner(n, 6);
+  Gx.topRows<3>().noalias() += Psi_att * filtered.P.bottomLeftCorner(n, 6);
   Gx.bottomRows(n) = filtered.P.bottomLeftCorner(n, 6);
-  const Eigen::LDLT<Eigen::MatrixXd> ldlt(pred.P);
-  const Eigen::MatrixXd Cx = ldlt.solve(Gx).transpose();  // 6 × N
+  w.ldlt.compute(pred_P);
+  w.CxT = w.ldlt.solve(Gx);
+  const Eigen::MatrixXd& Cx = w.Cx;  // 6 × N
+  w.Cx = w.CxT.transpose();
   const Vector6d dx = Cx * d;
-  const Eigen::MatrixXd CxD = Cx * D;  // 6 × N: the state rows of C ΔP
-  Eigen::MatrixXd P = filtered.P;
-  P.topLeftCorner<6, 6>().noalias() += CxD * Cx.transpose();
-  P.topRightCorner(6, n) += CxD.rightCols(n);
-  P.bottomLeftCorner(n, 6) += CxD.rightCols(n).transpose();
+  w.CxD.noalias() = Cx * D;  // 6 × N: the state rows of C ΔP
+  Eigen::MatrixXd& P = w.P;
+  P = filtered.P;
+  P.topLeftCorner<6, 6>().noalias() += w.CxD * Cx.transpose();
+  P.topRightCorner(6, n) += w.CxD.rightCols(n);
+  P.bottomLeftCorner(n, 6) += w.CxD.rightCols(n).transpose();
   P.bottomRightCorner(n, n) += D.bottomRightCorner(n, n);
-  AugNominal out;
-  out.q = boxplus(filtered.q, Eigen::Vector3d(dx.head<3>()));
-  out.b = filtered.b + dx.tail<3>();
-  out.c = filtered.c + d.tail(n);
-  transport_attitude(right_jacobian(Eigen::Vector3d(dx.head<3>())), P);
-  out.P = 0.5 * (P + P.transpose());
-  return out;
+  next.q = boxplus(filtered.q, Eigen::Vector3d(dx.head<3>()));
+  next.b = filtered.b + dx.tail<3>();
+  next.c = filtered.c + d.tail(n);
+  transport_attitude(right_jacobian(Eigen::Vector3d(dx.head<3>())), P, w);
+  next.P = 0.5 * (P + P.transpose());
 }
 
 }  // namespace
@@ -200,20 +247,17 @@ std::vector<SmoothedEpoch> RtsSmoother::smooth_calibrated() const {
   std::vector<SmoothedEpoch> out(records_.size());
   if (records_.empty()) return out;
   const Eigen::Index n = cal_n_, N = 6 + n;
-  const std::size_t stride = cal_stride();
-  auto filtered_at = [&](std::size_t k) {
+  const CalOffsets o(n);
+  auto load_filtered = [&](std::size_t k, AugNominal& a) {
     const EpochRecord& r = records_[k];
-    const double* base = cal_data_.data() + k * stride;
-    AugNominal a;
+    const double* base = cal_at(k);
     a.q = r.q_I_B;
     a.b = r.bias_B;
-    a.c = Eigen::Map<const Eigen::VectorXd>(base, n);
-    a.P.resize(N, N);
+    a.c = Eigen::Map<const Eigen::VectorXd>(base + o.c, n);
     a.P.topLeftCorner<6, 6>() = r.P;
-    a.P.topRightCorner(6, n) = Eigen::Map<const Eigen::MatrixXd>(base + n, 6, n);
+    a.P.topRightCorner(6, n) = Eigen::Map<const Eigen::MatrixXd>(base + o.P_xc, 6, n);
     a.P.bottomLeftCorner(n, 6) = a.P.topRightCorner(6, n).transpose();
-    a.P.bottomRightCorner(n, n) = Eigen::Map<const Eigen::MatrixXd>(base + 7 * n, n, n);
-    return a;
+    unpack_symmetric(base + o.P_cc, a.P.bottomRightCorner(n, n));
   };
   auto to_out = [](double t, const AugNominal& a) {
     SmoothedEpoch e;
@@ -224,25 +268,25 @@ std::vector<SmoothedEpoch> RtsSmoother::smooth_calibrated() const {
     return e;
   };
   const std::size_t ne = records_.size();
-  AugNominal next = filtered_at(ne - 1);
+  AugNominal next(N), filtered(N);
+  AugWork w(N);
+  load_filtered(ne - 1, next);
   out[ne - 1] = to_out(records_[ne - 1].t, next);
   for (std::size_t k = ne - 1; k-- > 0;) {
     const EpochRecord& r1 = records_[k + 1];
-    AugNominal filtered = filtered_at(k);
     if (!r1.linked) {
-      next = std::move(filtered);
+      load_filtered(k, next);
     } else {
+      load_filtered(k, filtered);
       // The prediction at k+1: c is constant, so its predicted mean and P_cc are the filtered ones at k.
-      const double* base1 = cal_data_.data() + (k + 1) * stride;
-      AugNominal pred;
-      pred.q = r1.q_pred_I_B;
-      pred.b = r1.bias_pred_B;
-      pred.c = filtered.c;
-      pred.P = filtered.P;
-      pred.P.topLeftCorner<6, 6>() = r1.P_pred;
-      pred.P.topRightCorner(6, n) = Eigen::Map<const Eigen::MatrixXd>(base1 + 7 * n + n * n, 6, n);
-      pred.P.bottomLeftCorner(n, 6) = pred.P.topRightCorner(6, n).transpose();
-      next = aug_rts_step(filtered, pred, r1.Phi, Eigen::Map<const Eigen::MatrixXd>(base1 + 13 * n + n * n, 6, n), next);
+      const double* base1 = cal_at(k + 1);
+      Eigen::MatrixXd& pred_P = w.pred_P;
+      pred_P.topLeftCorner<6, 6>() = r1.P_pred;
+      pred_P.topRightCorner(6, n) = Eigen::Map<const Eigen::MatrixXd>(base1 + o.P_xc_pred, 6, n);
+      pred_P.bottomLeftCorner(n, 6) = pred_P.topRightCorner(6, n).transpose();
+      pred_P.bottomRightCorner(n, n) = filtered.P.bottomRightCorner(n, n);
+      aug_rts_step(filtered, r1.q_pred_I_B, r1.bias_pred_B, pred_P, r1.Phi,
+                   Eigen::Map<const Eigen::MatrixXd>(base1 + o.Phi_xc, 3, n), next, w);
     }
     out[k] = to_out(records_[k].t, next);
   }

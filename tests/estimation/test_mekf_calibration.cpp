@@ -530,7 +530,7 @@ TEST(MekfCalibration, PlainSmootherRefusesCalibratingEpochs) {
   RtsSmoother plain(p.gyro);
   EXPECT_THROW(plain.add(epochs.front()), SmootherError);
   EXPECT_EQ(RtsSmoother::bytes_per_epoch(0), RtsSmoother::bytes_per_epoch());
-  EXPECT_EQ(RtsSmoother::bytes_per_epoch(14), RtsSmoother::bytes_per_epoch() + 8 * (19 * 14 + 14 * 14));
+  EXPECT_EQ(RtsSmoother::bytes_per_epoch(14), RtsSmoother::bytes_per_epoch() + 8 * (16 * 14 + 14 * 15 / 2));
 }
 
 TEST(MekfCalibration, PlainPathIsBitIdenticalToTheDefaultParameters) {

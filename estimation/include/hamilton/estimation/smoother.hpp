@@ -38,10 +38,12 @@
 // covariance at k+1 are the filtered ones at k (they are not stored), and its smoothed value is the
 // last filtered one with the final filtered P_cc (calibration()). SmoothedEpoch::P is the 6×6
 // marginal of [δθ; δb], calibration uncertainty included.
-// Memory when calibrating (n = layout size): bytes_per_epoch(n) = bytes_per_epoch() + 8 (19 n + n²)
-// per epoch (ĉ, P_xc, P_cc, the predicted P_xc and Φ_xc), e.g. 4,688 bytes for n = 14 (gyro,
-// alignment and latency of two trackers); nothing more when not calibrating. Time: one
-// (6 + n)-sized LDLT solve per epoch instead of a 6×6 one.
+// Memory when calibrating (n = layout size): bytes_per_epoch(n) = bytes_per_epoch() +
+// 8 (16 n + n(n+1)/2) per epoch (ĉ, P_xc, the lower triangle of P_cc, the predicted P_xc and the
+// attitude rows of Φ_xc, whose bias rows are zero), e.g. 3,624 bytes for n = 14 (gyro, alignment
+// and latency of two trackers), in fixed-size blocks that are never copied as the store grows;
+// nothing more when not calibrating. Time: one (6 + n)-sized LDLT solve per epoch instead of a
+// 6×6 one.
 // smooth_at() when calibrating: the rates are corrected with the smoothed k̂ (R_B_G A(k̂)⁻¹ ω̃_c − b̂)
 // and the recursion inside an interval is the 6-state one started from the filtered epoch: the
 // calibration enters the sample estimates through their end epochs' smoothed values (an
@@ -62,8 +64,10 @@
 
 #include <Eigen/Core>
 
+#include <algorithm>
 #include <cstddef>
 #include <functional>
+#include <memory>
 #include <span>
 #include <stdexcept>
 #include <utility>
@@ -114,7 +118,7 @@ class RtsSmoother {
   /// Stores a measurement epoch; gyro epochs (MekfEpoch::Kind::gyro) are ignored. Epochs must come
   /// in increasing time order (throws SmootherError otherwise). Throws SmootherError also when the
   /// epoch's calibration part does not match the smoother's layout (present with none, absent or
-  /// of another size with one).
+  /// of another size with one, or Φ_xc with non-zero bias rows).
   void add(const MekfEpoch& epoch);
   void add(std::span<const MekfEpoch> epochs) {
     for (const MekfEpoch& e : epochs) add(e);
@@ -124,12 +128,13 @@ class RtsSmoother {
   const std::vector<EpochRecord>& records() const { return records_; }
   static constexpr std::size_t bytes_per_epoch() { return sizeof(EpochRecord); }
   /// Bytes per stored epoch of a smoother with a calibration vector of n elements (see the file
-  /// comment): bytes_per_epoch() + 8 (19 n + n²); bytes_per_epoch() for n = 0.
+  /// comment): bytes_per_epoch() + 8 (16 n + n(n+1)/2); bytes_per_epoch() for n = 0.
   static constexpr std::size_t bytes_per_epoch(std::size_t n) {
-    return sizeof(EpochRecord) + sizeof(double) * (19 * n + n * n);
+    return sizeof(EpochRecord) + sizeof(double) * (16 * n + n * (n + 1) / 2);
   }
   std::size_t memory_bytes() const {
-    return records_.capacity() * sizeof(EpochRecord) + cal_data_.capacity() * sizeof(double);
+    return records_.capacity() * sizeof(EpochRecord) + cal_blocks_.capacity() * sizeof(cal_blocks_[0]) +
+           cal_blocks_.size() * cal_block_epochs() * cal_stride() * sizeof(double);
   }
   /// Whether the smoother runs on the augmented state (a non-empty calibration layout).
   bool calibrating() const { return cal_n_ > 0; }
@@ -170,13 +175,27 @@ class RtsSmoother {
 
   GyroModel gyro_;
   std::vector<EpochRecord> records_;
-  // Calibration (cal_n_ > 0 only): per epoch, cal_stride() doubles in cal_data_:
-  // [ĉ (n) | P_xc (6n) | P_cc (n²) | P_xc,pred (6n) | Φ_xc (6n)], column-major matrices.
+  // Calibration (cal_n_ > 0 only): per epoch, cal_stride() doubles, what the backward pass reads:
+  // [ĉ (n) | P_xc (6n) | P_cc's lower triangle by columns (n(n+1)/2) | P_xc,pred (6n) |
+  //  Φ_xc's attitude rows (3n)], column-major matrices, in
+  // fixed-size blocks of cal_block_epochs() epochs (about 1 MiB each). A block, once allocated,
+  // never moves: growing the store copies nothing and touches each page once, where one vector
+  // doubling would copy everything stored so far (~200 MB for a day at n = 10) and fault in the
+  // new buffer each time.
   CalibrationLayout cal_layout_;
   Eigen::VectorXd cal_prior_sigma_;
   Eigen::Index cal_n_ = 0;
-  std::vector<double> cal_data_;
-  std::size_t cal_stride() const { return static_cast<std::size_t>(19 * cal_n_ + cal_n_ * cal_n_); }
+  std::vector<std::unique_ptr<double[]>> cal_blocks_;
+  std::size_t cal_size_ = 0;  // epochs stored in cal_blocks_
+  std::size_t cal_stride() const { return static_cast<std::size_t>(16 * cal_n_ + cal_n_ * (cal_n_ + 1) / 2); }
+  std::size_t cal_block_epochs() const {
+    const std::size_t stride = cal_stride();
+    return stride == 0 ? 1 : std::max<std::size_t>(1, (std::size_t{1} << 17) / stride);
+  }
+  const double* cal_at(std::size_t k) const {
+    const std::size_t per = cal_block_epochs();
+    return cal_blocks_[k / per].get() + (k % per) * cal_stride();
+  }
 };
 
 }  // namespace hamilton
