@@ -136,12 +136,14 @@ void RtsSmoother::add(const MekfEpoch& epoch) {
     if (!(c->Phi_xc.bottomRows<3>().array() == 0.0).all()) {
       throw SmootherError("RtsSmoother::add: the bias rows of the epoch's Phi_xc must be zero");
     }
-    const std::size_t per = cal_block_epochs();
-    if (cal_size_ == cal_blocks_.size() * per) {
-      cal_blocks_.push_back(std::make_unique_for_overwrite<double[]>(per * cal_stride()));
+    const std::size_t stride = cal_stride(), block_size = cal_block_epochs() * stride;
+    if (cal_blocks_.empty() || cal_blocks_.back().size() == block_size) {
+      cal_blocks_.emplace_back().reserve(block_size);
     }
-    double* base = cal_blocks_[cal_size_ / per].get() + (cal_size_ % per) * cal_stride();
-    ++cal_size_;
+    std::vector<double>& block = cal_blocks_.back();
+    const std::size_t at = block.size();
+    block.resize(at + stride);  // within the reserved capacity: the block does not move
+    double* base = block.data() + at;
     const CalOffsets o(n);
     Eigen::Map<Eigen::VectorXd>(base + o.c, n) = c->c;
     Eigen::Map<Eigen::MatrixXd>(base + o.P_xc, 6, n) = c->P_xc;

@@ -67,7 +67,6 @@
 #include <algorithm>
 #include <cstddef>
 #include <functional>
-#include <memory>
 #include <span>
 #include <stdexcept>
 #include <utility>
@@ -133,8 +132,9 @@ class RtsSmoother {
     return sizeof(EpochRecord) + sizeof(double) * (16 * n + n * (n + 1) / 2);
   }
   std::size_t memory_bytes() const {
-    return records_.capacity() * sizeof(EpochRecord) + cal_blocks_.capacity() * sizeof(cal_blocks_[0]) +
-           cal_blocks_.size() * cal_block_epochs() * cal_stride() * sizeof(double);
+    std::size_t bytes = records_.capacity() * sizeof(EpochRecord) + cal_blocks_.capacity() * sizeof(cal_blocks_[0]);
+    for (const std::vector<double>& b : cal_blocks_) bytes += b.capacity() * sizeof(double);
+    return bytes;
   }
   /// Whether the smoother runs on the augmented state (a non-empty calibration layout).
   bool calibrating() const { return cal_n_ > 0; }
@@ -178,15 +178,14 @@ class RtsSmoother {
   // Calibration (cal_n_ > 0 only): per epoch, cal_stride() doubles, what the backward pass reads:
   // [ĉ (n) | P_xc (6n) | P_cc's lower triangle by columns (n(n+1)/2) | P_xc,pred (6n) |
   //  Φ_xc's attitude rows (3n)], column-major matrices, in
-  // fixed-size blocks of cal_block_epochs() epochs (about 1 MiB each). A block, once allocated,
-  // never moves: growing the store copies nothing and touches each page once, where one vector
+  // fixed-size blocks of cal_block_epochs() epochs (about 1 MiB each, reserved whole when
+  // started, so a block never reallocates). A block, once allocated, never moves: growing the store copies nothing and touches each page once, where one vector
   // doubling would copy everything stored so far (~200 MB for a day at n = 10) and fault in the
   // new buffer each time.
   CalibrationLayout cal_layout_;
   Eigen::VectorXd cal_prior_sigma_;
   Eigen::Index cal_n_ = 0;
-  std::vector<std::unique_ptr<double[]>> cal_blocks_;
-  std::size_t cal_size_ = 0;  // epochs stored in cal_blocks_
+  std::vector<std::vector<double>> cal_blocks_;
   std::size_t cal_stride() const { return static_cast<std::size_t>(16 * cal_n_ + cal_n_ * (cal_n_ + 1) / 2); }
   std::size_t cal_block_epochs() const {
     const std::size_t stride = cal_stride();
@@ -194,7 +193,7 @@ class RtsSmoother {
   }
   const double* cal_at(std::size_t k) const {
     const std::size_t per = cal_block_epochs();
-    return cal_blocks_[k / per].get() + (k % per) * cal_stride();
+    return cal_blocks_[k / per].data() + (k % per) * cal_stride();
   }
 };
 
