@@ -35,6 +35,25 @@ void check_star_inputs(const Quaternion& q_B_S, const StarObservation& obs) {
   if (!(std::isfinite(obs.sigma) && obs.sigma > 0.0)) throw ResidualError("star cost: sigma must be finite and > 0");
 }
 
+// The parameter blocks of a calibrated measurement cost: the attitude (with the norm of its ambient
+// vector, for to_ambient), the tracker's δ_S and its dL. Empty when Ceres hands a point the model
+// cannot be evaluated at (a zero or non-finite quaternion, a non-finite calibration).
+struct CalibratedBlocks {
+  Quaternion q_I_B;
+  double norm = 0.0;
+  Eigen::Vector3d delta_S;
+  double dL = 0.0;
+};
+
+std::optional<CalibratedBlocks> load_calibrated_blocks(double const* const* parameters) {
+  const std::optional<Quaternion> q_I_B = load_attitude(parameters[0]);
+  if (!q_I_B) return std::nullopt;
+  const Eigen::Map<const Eigen::Vector3d> delta_S(parameters[1]);
+  const double dL = parameters[2][0];
+  if (!(delta_S.allFinite() && std::isfinite(dL))) return std::nullopt;
+  return CalibratedBlocks{*q_I_B, Eigen::Map<const Eigen::Vector4d>(parameters[0]).norm(), delta_S, dL};
+}
+
 }  // namespace
 
 Eigen::Matrix3d sqrt_information(const Eigen::Matrix3d& covariance) {
@@ -143,19 +162,19 @@ CalibratedStarCost::CalibratedStarCost(const Quaternion& q_B_S_nominal, const St
 }
 
 bool CalibratedStarCost::Evaluate(double const* const* parameters, double* residuals, double** jacobians) const {
-  const double norm = Eigen::Map<const Eigen::Vector4d>(parameters[0]).norm();
-  const std::optional<Quaternion> q_I_B = load_attitude(parameters[0]);
-  if (!q_I_B) return false;
-  const Eigen::Map<const Eigen::Vector3d> delta_S(parameters[1]);
-  const double dL = parameters[2][0];
-  if (!(delta_S.allFinite() && std::isfinite(dL))) return false;
+  const std::optional<CalibratedBlocks> blocks = load_calibrated_blocks(parameters);
+  if (!blocks) return false;
+  const Quaternion& q_I_B = blocks->q_I_B;
+  const double norm = blocks->norm;
+  const Eigen::Vector3d& delta_S = blocks->delta_S;
+  const double dL = blocks->dL;
 
   // Products with Exp(0) = [0, 0, 0, 1] are exact, so at δ_S = 0, dL = 0 this is StarCost's
   // arithmetic; renormalizing q_B_S would break that for a change of an ulp.
   const Eigen::Vector3d rot_L = -omega_B_ * dL;
   const Quaternion dq_L = Exp(rot_L);
-  const Quaternion q_a = *q_I_B * dq_L;
-  const Quaternion q_B_S = q_B_S_nominal_ * Exp(Eigen::Vector3d(delta_S));
+  const Quaternion q_a = q_I_B * dq_L;
+  const Quaternion q_B_S = q_B_S_nominal_ * Exp(delta_S);
   const StarResidual s = star_residual(q_a, q_B_S, obs_);
   const double inv_sigma = 1.0 / obs_.sigma;
   Eigen::Map<Eigen::Vector2d>{residuals} = s.y * inv_sigma;
@@ -166,11 +185,11 @@ bool CalibratedStarCost::Evaluate(double const* const* parameters, double* resid
   if (jacobians[0] != nullptr) {
     // q_I_B ⊗ Exp(δθ) ⊗ Exp(rot_L) = q_a ⊗ Exp(R_Lᵀ δθ).
     const Eigen::Matrix<double, 2, 3> J = -inv_sigma * s.H * to_rotation_matrix(dq_L).transpose();
-    Eigen::Map<AmbientJacobian<2>>{jacobians[0]} = to_ambient<2>(J, *q_I_B, norm);
+    Eigen::Map<AmbientJacobian<2>>{jacobians[0]} = to_ambient<2>(J, q_I_B, norm);
   }
   if (jacobians[1] != nullptr) {
     const Eigen::Matrix<double, 2, 3> J =
-        -inv_sigma * s.H * to_rotation_matrix(q_B_S) * right_jacobian(Eigen::Vector3d(delta_S));
+        -inv_sigma * s.H * to_rotation_matrix(q_B_S) * right_jacobian(delta_S);
     Eigen::Map<Eigen::Matrix<double, 2, 3, Eigen::RowMajor>>{jacobians[1]} = J;
   }
   if (jacobians[2] != nullptr) {
@@ -303,19 +322,17 @@ CalibratedTrackerAttitudeCost::CalibratedTrackerAttitudeCost(const Quaternion& q
 
 bool CalibratedTrackerAttitudeCost::Evaluate(double const* const* parameters, double* residuals,
                                              double** jacobians) const {
-  const double norm = Eigen::Map<const Eigen::Vector4d>(parameters[0]).norm();
-  const std::optional<Quaternion> q_I_B = load_attitude(parameters[0]);
-  if (!q_I_B) return false;
-  const Eigen::Map<const Eigen::Vector3d> delta_S(parameters[1]);
-  const double dL = parameters[2][0];
-  if (!(delta_S.allFinite() && std::isfinite(dL))) return false;
+  const std::optional<CalibratedBlocks> blocks = load_calibrated_blocks(parameters);
+  if (!blocks) return false;
+  const Quaternion& q_I_B = blocks->q_I_B;
+  const double norm = blocks->norm;
   const CalibratedTrackerAttitudeResidual a =
-      calibrated_tracker_attitude_residual(*q_I_B, q_B_S_nominal_, Eigen::Vector3d(delta_S), dL, omega_B_, m_);
+      calibrated_tracker_attitude_residual(q_I_B, q_B_S_nominal_, blocks->delta_S, blocks->dL, omega_B_, m_);
   Eigen::Map<Eigen::Vector3d>{residuals} = L_ * a.y;
   if (jacobians == nullptr) return true;
   if (jacobians[0] != nullptr) {
     const Eigen::Matrix3d J = -L_ * a.H_theta;
-    Eigen::Map<AmbientJacobian<3>>{jacobians[0]} = to_ambient<3>(J, *q_I_B, norm);
+    Eigen::Map<AmbientJacobian<3>>{jacobians[0]} = to_ambient<3>(J, q_I_B, norm);
   }
   if (jacobians[1] != nullptr) Eigen::Map<Jacobian33>{jacobians[1]} = -L_ * a.H_S;
   if (jacobians[2] != nullptr) Eigen::Map<Eigen::Vector3d>{jacobians[2]} = -L_ * a.H_L;
