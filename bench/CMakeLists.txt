@@ -25,3 +25,7 @@ target_include_directories(bench_batch PRIVATE ${PROJECT_SOURCE_DIR}/tests)
 target_link_libraries(bench_batch PRIVATE hamilton_batch benchmark::benchmark hamilton_warnings)
 add_executable(bench_mekf mekf_bench.cpp)
 target_link_libraries(bench_mekf PRIVATE hamilton::estimation benchmark::benchmark hamilton_warnings)
+# Estimate-file writing in bytes/s: std::to_chars against fmt (the previous formatter).
+find_package(fmt REQUIRED)
+add_executable(bench_write write_bench.cpp)
+target_link_libraries(bench_write PRIVATE hamilton::io hamilton::internal fmt::fmt benchmark::benchmark hamilton_warnings)

@@ -6,12 +6,15 @@
 #include <hamilton/io/atomic_file.hpp>
 #include <hamilton/core/input_error.hpp>
 #include <hamilton/estimation/smoother.hpp>
+#include <hamilton/internal/shortest_double.hpp>
 
 #include <fmt/format.h>
 
 #include <algorithm>
+#include <charconv>
 #include <chrono>
 #include <cmath>
+#include <cstring>
 #include <deque>
 #include <iterator>
 #include <limits>
@@ -19,6 +22,7 @@
 #include <optional>
 #include <initializer_list>
 #include <string>
+#include <string_view>
 #include <utility>
 #include <stdexcept>
 #include <system_error>
@@ -903,19 +907,65 @@ ResidualWriter::ResidualWriter(const std::filesystem::path& path, const io::Data
                                        : "t,tracker,index,star_id,res_x,res_y,sigma,nis,rejected,verdict\n");
 }
 
+namespace {
+
+// The residual log goes to its file in writes of about this size (as the estimate file does).
+constexpr std::size_t kResidualChunk = std::size_t{1} << 20;
+
+char* put_number(char* out, double value) { return internal::write_shortest(out, value); }
+char* put_number(char* out, std::size_t value) { return std::to_chars(out, out + 24, value).ptr; }
+char* put_text(char* out, std::string_view text) {
+  std::memcpy(out, text.data(), text.size());
+  return out + text.size();
+}
+
+}  // namespace
+
 void ResidualWriter::write(const StarVerdict& s) {
-  line_.clear();
   static const std::string kUnknown = "?";
   const std::string& tracker = s.tracker < tracker_ids_.size() ? tracker_ids_[s.tracker] : kUnknown;
-  fmt::format_to(std::back_inserter(line_), "{},{},{},{},{},{},{},{},{},{}\n", s.t, tracker, s.index, s.star_id,
-                 s.residual.x(), s.residual.y(), s.sigma, s.nis, s.rejected ? 1 : 0, s.verdict);
-  if (attitude_columns_) {
-    line_.pop_back();
-    fmt::format_to(std::back_inserter(line_), ",{},{}\n", s.attitude ? "attitude" : "star", s.residual_z);
-  } else if (s.attitude) {
+  if (!attitude_columns_ && s.attitude) {
     throw std::logic_error("a tracker attitude in a residual log without attitude columns");
   }
-  file_.stream() << line_;
+  // Formerly fmt "{},{},…" per row: std::to_chars gives the same bytes (write_shortest), into
+  // line_, which collects rows until kResidualChunk.
+  const std::size_t max_row = 7 * (internal::kMaxShortestChars + 1) + 2 * 24 + tracker.size() + s.star_id.size() +
+                              s.verdict.size() + 16;
+  const std::size_t used = line_.size();
+  line_.resize(used + max_row);
+  char* const begin = line_.data() + used;
+  char* o = begin;
+  o = put_number(o, s.t);
+  *o++ = ',';
+  o = put_text(o, tracker);
+  *o++ = ',';
+  o = put_number(o, s.index);
+  *o++ = ',';
+  o = put_text(o, s.star_id);
+  *o++ = ',';
+  o = put_number(o, s.residual.x());
+  *o++ = ',';
+  o = put_number(o, s.residual.y());
+  *o++ = ',';
+  o = put_number(o, s.sigma);
+  *o++ = ',';
+  o = put_number(o, s.nis);
+  *o++ = ',';
+  *o++ = s.rejected ? '1' : '0';
+  *o++ = ',';
+  o = put_text(o, s.verdict);
+  if (attitude_columns_) {
+    *o++ = ',';
+    o = put_text(o, s.attitude ? "attitude" : "star");
+    *o++ = ',';
+    o = put_number(o, s.residual_z);
+  }
+  *o++ = '\n';
+  line_.resize(used + static_cast<std::size_t>(o - begin));
+  if (line_.size() >= kResidualChunk) {
+    file_.stream().write(line_.data(), static_cast<std::streamsize>(line_.size()));
+    line_.clear();
+  }
 }
 
 void ResidualWriter::commit() {
@@ -925,7 +975,11 @@ void ResidualWriter::commit() {
 }
 
 void ResidualWriter::stage(io::OutputSet& outputs) {
-  as_input_error(path_, [&] { outputs.add(std::move(file_)); });
+  as_input_error(path_, [&] {
+    file_.stream().write(line_.data(), static_cast<std::streamsize>(line_.size()));
+    line_.clear();
+    outputs.add(std::move(file_));
+  });
 }
 
 void stage_residuals(io::OutputSet& outputs, const std::filesystem::path& path, const io::DatasetInfo& info,

@@ -3,6 +3,8 @@
 
 #include "dataset_internal.hpp"
 
+#include <hamilton/internal/shortest_double.hpp>
+
 #include <fmt/format.h>
 
 #include <algorithm>
@@ -22,6 +24,35 @@ const std::vector<std::string> kEstimateColumns = {
 
 const std::vector<std::string> kAttitudeCovarianceColumns = {"cov_att_xy", "cov_att_xz", "cov_att_yz"};
 
+namespace {
+
+// Rows are formatted into one buffer that goes to the file in writes of about this size: one
+// stream call per ~4000 rows instead of one per row.
+constexpr std::size_t kWriteChunk = std::size_t{1} << 20;
+// A row: 17 numbers with their separators and the line end.
+constexpr std::size_t kMaxRowChars = 17 * (internal::kMaxShortestChars + 1) + 1;
+
+char* put_field(char* out, double value) {
+  out = internal::write_shortest(out, value);
+  *out++ = ',';
+  return out;
+}
+
+char* put_fields(char* out, const Eigen::Vector3d& v) {
+  out = put_field(out, v.x());
+  out = put_field(out, v.y());
+  return put_field(out, v.z());
+}
+
+// Hands the rows formatted so far to the file.
+void flush(AtomicFile& file, std::string& buf) {
+  if (buf.empty()) return;
+  file.stream().write(buf.data(), static_cast<std::streamsize>(buf.size()));
+  buf.clear();
+}
+
+}  // namespace
+
 // =============================================================================================
 // Estimate output
 // =============================================================================================
@@ -35,6 +66,8 @@ EstimateWriter::EstimateWriter(AtomicFile file, EstimateColumns columns) : file_
     header.insert(header.end(), kAttitudeCovarianceColumns.begin(), kAttitudeCovarianceColumns.end());
   }
   write_header(file_, buf_, header);
+  buf_.clear();
+  buf_.reserve(kWriteChunk + kMaxRowChars);
 }
 
 void EstimateWriter::write(const EstimateRow& r) {
@@ -53,20 +86,34 @@ void EstimateWriter::write(const EstimateRow& r) {
   if (r.cov_att_offdiag && !finite3(*r.cov_att_offdiag)) bad_data(w, rows_, "cov_att_offdiag is not finite");
   // The format fixes the sign: qw >= 0. signbit also catches w = -0.0, so "-0" never appears.
   const Quaternion q = std::signbit(r.q_I_B.w()) ? -r.q_I_B : r.q_I_B;
-  CsvRowWriter row(file_, buf_);
-  row.append(r.t);
-  row.append(q);
-  row.append(r.bias_B);
-  row.append(r.sigma_att);
-  row.append(r.sigma_bias_B);
-  if (r.cov_att_offdiag) row.append(*r.cov_att_offdiag);
-  row.end_row();
+  // The fields as detail::CsvRowWriter writes them (csv::append_number: fmt's "{}"), through
+  // std::to_chars: the same bytes (tests/io/test_estimate_writer.cpp).
+  char row[kMaxRowChars];
+  char* end = put_field(row, r.t);
+  end = put_field(end, q.x());
+  end = put_field(end, q.y());
+  end = put_field(end, q.z());
+  end = put_field(end, q.w());
+  end = put_fields(end, r.bias_B);
+  end = put_fields(end, r.sigma_att);
+  end = put_fields(end, r.sigma_bias_B);
+  if (r.cov_att_offdiag) end = put_fields(end, *r.cov_att_offdiag);
+  end[-1] = '\n';  // the last separator ends the row
+  if (buf_.size() + kMaxRowChars > kWriteChunk) flush(file_, buf_);
+  buf_.append(row, static_cast<std::size_t>(end - row));
   last_t_ = r.t;
   ++rows_;
 }
 
-void EstimateWriter::commit() { file_.commit(); }
-void EstimateWriter::stage(OutputSet& outputs) { outputs.add(std::move(file_)); }
+void EstimateWriter::commit() {
+  flush(file_, buf_);
+  file_.commit();
+}
+
+void EstimateWriter::stage(OutputSet& outputs) {
+  flush(file_, buf_);
+  outputs.add(std::move(file_));
+}
 
 EstimateReader::EstimateReader(const std::filesystem::path& file) : csv_(csv::Reader::open(file)) { init(); }
 EstimateReader::EstimateReader(std::istream& in, std::string file_name) : csv_(in, std::move(file_name)) { init(); }
