@@ -7,11 +7,16 @@
 #include <hamilton/estimation/wahba.hpp>
 
 #include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
+#include <Eigen/LU>
+#include <Eigen/SVD>
 
 #include <algorithm>
 #include <cmath>
+#include <array>
 #include <deque>
 #include <limits>
+#include <span>
 #include <string>
 #include <utility>
 
@@ -57,6 +62,263 @@ double mahalanobis2(const Eigen::Vector3d& d, const Eigen::Matrix3d& S) {
 struct Solution {
   Quaternion q_I_B = Quaternion::identity();
   Eigen::Matrix3d P = Eigen::Matrix3d::Identity();
+};
+
+// ---------------------------------------------------------------------------------------------
+// QUEST for the screen, bit for bit hamilton::quest() (wahba.cpp) on the screen's pairs, without
+// its allocations and without the work whose result the screen never reads:
+//   * the two geometry tests (λ_min/λ_max of Σ (I − vᵢvᵢᵀ) ≥ kWahbaMinRcond, a 3×3 symmetric
+//     eigensolver each) and the uniqueness test (a 3×3 SVD of the profile matrix) are decisions
+//     only. A cheap bound proves each of them passes, with margins many times the rounding of
+//     the eigensolver and the SVD (derivations at geometry_surely_fine, unique_surely_fine);
+//     when a bound cannot prove it, hamilton::quest() itself decides (and computes everything);
+//   * the loss (WahbaSolution::loss) is not computed: the screen does not read it;
+//   * the covariance is the same JacobiSVD<MatrixXd> of the same J, one solver object per J size
+//     kept from exposure to exposure (compute() on an allocated object of the same size does
+//     not allocate; its arithmetic is that of a fresh object).
+// The remaining steps (normalization with hypot, weights, profile matrix, λ_max by Newton, the
+// adjugate vector and the frame turns) are wahba.cpp's expressions on the same Eigen types.
+// ---------------------------------------------------------------------------------------------
+
+constexpr std::size_t kFastQuestMaxPairs = 64;
+
+// The bounds' margins (relative to the matrix scale); the rounding they cover is ~1e-13 at most.
+constexpr double kBoundMargin = 1e-11;
+
+// Computed G (as wahba.cpp's direction_rcond forms it) → proves its computed eigenvalue ratio
+// λ̂_min/λ̂_max ≥ kWahbaMinRcond. For PSD G with λ₁ ≥ λ₂ ≥ λ₃: det = λ₁λ₂λ₃, κ (sum of the
+// principal 2×2 minors) ≥ λ₁λ₂ and tr ≥ λ₁, so λ₃/λ₁ ≥ det/(κ tr). With det (cofactors) off by
+// at most ~36ε tr³ and the eigensolver's eigenvalues off by ≤ ~100ε tr (backward stable), the
+// condition det ≥ 4 rcond κ tr + 1e-12 tr³ leaves λ̂₃/λ̂₁ ≥ 4 rcond + 2.9e-12 > rcond.
+bool geometry_surely_fine(const Eigen::Matrix3d& G) {
+  const double tr = G.trace();
+  if (!(tr > 0.0)) return false;
+  const double kappa = G(1, 1) * G(2, 2) - G(1, 2) * G(2, 1) + G(0, 0) * G(2, 2) - G(0, 2) * G(2, 0) +
+                       G(0, 0) * G(1, 1) - G(0, 1) * G(1, 0);
+  const double det = G.determinant();
+  return det >= 4.0 * kWahbaMinRcond * kappa * tr + 1e-12 * tr * tr * tr;
+}
+
+Eigen::Matrix3d direction_gram(const Eigen::Vector3d* v, std::size_t n) {
+  Eigen::Matrix3d G = Eigen::Matrix3d::Zero();
+  for (std::size_t i = 0; i < n; ++i) G += Eigen::Matrix3d::Identity() - v[i] * v[i].transpose();
+  return G;
+}
+
+// Profile matrix B (scaled, Σaᵢ = 1) → proves wahba.cpp's require_unique passes:
+// ŝ₂ + d̂ ŝ₃ > 1e3 ε (ŝ₁ + ŝ₂) for the singular values ŝ (descending) and d̂ = sign(det Û det V̂)
+// of its JacobiSVD. The SVD is backward stable: ŝᵢ are within c ε ‖B‖ (c ~ 10) of B's, and
+// d̂ = sign(det(B + E)), ‖E‖ ≤ c ε ‖B‖. With s₁ ≥ s₂ ≥ s₃: ‖adj B‖_F ≤ √3 s₁s₂, so
+// s₂ ≥ ‖adj B‖_F / (√3 ‖B‖_F); |det(B + E) − det B| ≤ 3 c ε ‖B‖ s₁s₂ ≤ 3 c ε ‖B‖_F ‖adj B‖_F.
+// So det B ≥ 1e-11 ‖B‖_F ‖adj B‖_F + 1e-12 ‖B‖_F³ gives d̂ = +1 and the curvature ≥ ŝ₂, and
+// ‖adj B‖_F ≥ 1e-11 √3 ‖B‖_F² gives ŝ₂ ≥ 1e-11 ‖B‖_F − c ε ‖B‖ ≫ 1e3 ε · 2 ‖B‖.
+bool unique_surely_fine(const Eigen::Matrix3d& B) {
+  const double nB = B.norm();
+  if (!(nB > 0.0) || !std::isfinite(nB)) return false;
+  Eigen::Matrix3d adj;
+  for (int i = 0; i < 3; ++i) {
+    for (int j = 0; j < 3; ++j) {
+      const int i1 = (i + 1) % 3, i2 = (i + 2) % 3, j1 = (j + 1) % 3, j2 = (j + 2) % 3;
+      adj(i, j) = B(i1, j1) * B(i2, j2) - B(i1, j2) * B(i2, j1);
+    }
+  }
+  const double adjF = adj.norm();
+  const double det = B.determinant();
+  return adjF >= kBoundMargin * std::sqrt(3.0) * nB * nB && det >= kBoundMargin * nB * adjF + 1e-12 * nB * nB * nB;
+}
+
+// wahba.cpp's K-matrix parts, characteristic-polynomial slope, Newton λ_max, adjugate vector and
+// frame turns, as there.
+struct KParts {
+  Eigen::Matrix3d S;
+  double sigma = 0.0;
+  Eigen::Vector3d z;
+};
+
+KParts k_parts(const Eigen::Matrix3d& B) {
+  KParts k;
+  k.S = B + B.transpose();
+  k.sigma = B.trace();
+  k.z = Eigen::Vector3d(B(1, 2) - B(2, 1), B(2, 0) - B(0, 2), B(0, 1) - B(1, 0));
+  return k;
+}
+
+double adjugate_trace(const Eigen::Matrix3d& S) {
+  return S(1, 1) * S(2, 2) - S(1, 2) * S(2, 1) + S(0, 0) * S(2, 2) - S(0, 2) * S(2, 0) + S(0, 0) * S(1, 1) -
+         S(0, 1) * S(1, 0);
+}
+
+Eigen::Matrix3d turned_profile(const Eigen::Matrix3d& B, int frame) {
+  if (frame == 0) return B;
+  Eigen::Matrix3d Bt = -B;
+  Bt.col(frame - 1) = B.col(frame - 1);
+  return Bt;
+}
+
+Quaternion undo_turn(const Quaternion& q_Iprime_B, int frame) {
+  if (frame == 0) return q_Iprime_B;
+  Eigen::Vector3d e = Eigen::Vector3d::Zero();
+  e[frame - 1] = 1.0;
+  const Quaternion q_I_Iprime = Quaternion::from_vector_scalar(e, 0.0);
+  return q_I_Iprime * q_Iprime_B;
+}
+
+struct CharPolySlope {
+  double ab = 0.0;
+  double c = 0.0;
+  double operator()(double lam) const { return (4.0 * lam * lam - 2.0 * ab) * lam - c; }
+};
+
+CharPolySlope char_poly_slope(const KParts& k) {
+  const double kappa = adjugate_trace(k.S);
+  const double delta = k.S.determinant();
+  const double a = k.sigma * k.sigma - kappa;
+  const double b = k.sigma * k.sigma + k.z.squaredNorm();
+  const double c = delta + k.z.dot(k.S * k.z);
+  return {a + b, c};
+}
+
+Eigen::Matrix4d k_matrix(const KParts& k) {
+  Eigen::Matrix4d K;
+  K.topLeftCorner<3, 3>() = k.S - k.sigma * Eigen::Matrix3d::Identity();
+  K.topRightCorner<3, 1>() = k.z;
+  K.bottomLeftCorner<1, 3>() = k.z.transpose();
+  K(3, 3) = k.sigma;
+  return K;
+}
+
+double lambda_max(const KParts& k) {
+  constexpr double kEps = std::numeric_limits<double>::epsilon();
+  const CharPolySlope slope_at = char_poly_slope(k);
+  const Eigen::Matrix4d K = k_matrix(k);
+  double lam = 1.0;
+  for (int it = 0; it < 100; ++it) {
+    const double slope = slope_at(lam);
+    if (!(slope > 0.0)) break;
+    const Eigen::Matrix4d M = lam * Eigen::Matrix4d::Identity() - K;
+    const double step = Eigen::PartialPivLU<Eigen::Matrix4d>(M).determinant() / slope;
+    if (!std::isfinite(step)) break;
+    lam -= step;
+    if (std::abs(step) <= 2.0 * kEps * std::abs(lam)) break;
+  }
+  return lam;
+}
+
+Eigen::Vector4d quest_vector(const KParts& k, double lam) {
+  const double kappa = adjugate_trace(k.S);
+  const double delta = k.S.determinant();
+  const double alpha = lam * lam - k.sigma * k.sigma + kappa;
+  const double beta = lam - k.sigma;
+  const double gamma = (lam + k.sigma) * alpha - delta;
+  const Eigen::Vector3d x = alpha * k.z + beta * (k.S * k.z) + k.S * (k.S * k.z);
+  Eigen::Vector4d v;
+  v << x, gamma;
+  return v;
+}
+
+class ScreenQuest {
+ public:
+  struct Result {
+    Quaternion q_I_B = Quaternion::identity();
+    Eigen::Matrix3d P = Eigen::Matrix3d::Identity();
+  };
+
+  // hamilton::quest(pairs) → q_I_B and P_dtheta; nothing where it throws WahbaError.
+  // Precondition (the screen's usable stars): finite non-zero directions, finite σ > 0.
+  std::optional<Result> solve(std::span<const VectorPair> pairs) {
+    const std::size_t n = pairs.size();
+    if (n < 2 || n > kFastQuestMaxPairs) return exact(pairs);
+    double sigma_min = std::numeric_limits<double>::infinity();
+    for (std::size_t i = 0; i < n; ++i) {
+      b_[i] = unit(pairs[i].b_B);
+      r_[i] = unit(pairs[i].r_I);
+      sigma_[i] = pairs[i].sigma;
+      sigma_min = std::min(sigma_min, pairs[i].sigma);
+    }
+    for (std::size_t i = 0; i < n; ++i) {
+      const double ratio = sigma_min / sigma_[i];
+      w_[i] = ratio * ratio;
+    }
+    if (!geometry_surely_fine(direction_gram(b_.data(), n)) || !geometry_surely_fine(direction_gram(r_.data(), n))) {
+      return exact(pairs);
+    }
+    double total = 0.0;
+    for (std::size_t i = 0; i < n; ++i) total += w_[i];
+    Eigen::Matrix3d B = Eigen::Matrix3d::Zero();
+    for (std::size_t i = 0; i < n; ++i) B += (w_[i] / total) * b_[i] * r_[i].transpose();
+    if (!unique_surely_fine(B)) return exact(pairs);
+
+    const KParts k0 = k_parts(B);
+    const double lam = lambda_max(k0);
+    const double slope = char_poly_slope(k0)(lam);
+    int frame = 0;
+    Eigen::Vector4d v = quest_vector(k0, lam);
+    if (v[3] < 0.25 * slope) {
+      double best = v[3];
+      for (int f = 1; f <= 3; ++f) {
+        const Eigen::Vector4d vf = quest_vector(k_parts(turned_profile(B, f)), lam);
+        if (vf[3] > best) {
+          best = vf[3];
+          frame = f;
+          v = vf;
+        }
+      }
+    }
+    const Quaternion q_Iprime_B = Quaternion::from_xyzw(v).normalized();
+    Result out;
+    out.q_I_B = canonical(undo_turn(q_Iprime_B, frame).normalized());
+    if (!information_inverse(n, sigma_min, out.q_I_B, out.P)) return std::nullopt;
+    return out;
+  }
+
+ private:
+  static Eigen::Vector3d unit(const Eigen::Vector3d& v) {
+    const double n = std::hypot(std::hypot(v.x(), v.y()), v.z());
+    return v / n;
+  }
+
+  static std::optional<Result> exact(std::span<const VectorPair> pairs) {
+    try {
+      const WahbaSolution w = quest(pairs);
+      return Result{w.q_I_B, w.P_dtheta};
+    } catch (const std::invalid_argument&) {
+      return std::nullopt;
+    }
+  }
+
+  // wahba.cpp's information_inverse; false where it throws.
+  bool information_inverse(std::size_t n, double sigma_min, const Quaternion& q_I_B, Eigen::Matrix3d& P) {
+    constexpr double kUniqueTolerance = 1e3 * std::numeric_limits<double>::epsilon();
+    Slot& slot = slots_[n];
+    if (!slot.svd) {
+      slot.J.resize(3 * static_cast<Eigen::Index>(n), 3);
+      slot.svd = std::make_unique<Eigen::JacobiSVD<Eigen::MatrixXd>>(slot.J.rows(), 3, Eigen::ComputeThinV);
+    }
+    Eigen::MatrixXd& J = slot.J;
+    for (Eigen::Index i = 0; i < static_cast<Eigen::Index>(n); ++i) {
+      const std::size_t k = static_cast<std::size_t>(i);
+      J.middleRows<3>(3 * i) = std::sqrt(w_[k]) * skew(transform(q_I_B, r_[k]));
+    }
+    const Eigen::JacobiSVD<Eigen::MatrixXd>& svd = slot.svd->compute(J, Eigen::ComputeThinV);
+    if (svd.info() != Eigen::Success) return false;
+    const Eigen::Vector3d sv = svd.singularValues();
+    const double rcond_J = sv[0] > 0.0 ? sv[2] / sv[0] : 0.0;
+    if (!(rcond_J > kUniqueTolerance)) return false;
+    const Eigen::Matrix3d V = svd.matrixV();
+    const double scale = sigma_min * sigma_min;
+    const Eigen::Vector3d inv = sv.cwiseAbs2().cwiseInverse() * scale;
+    const Eigen::Matrix3d Pf = V * inv.asDiagonal() * V.transpose();
+    P = 0.5 * (Pf + Pf.transpose());
+    return true;
+  }
+
+  struct Slot {
+    Eigen::MatrixXd J;
+    std::unique_ptr<Eigen::JacobiSVD<Eigen::MatrixXd>> svd;
+  };
+  std::array<Eigen::Vector3d, kFastQuestMaxPairs> b_, r_;
+  std::array<double, kFastQuestMaxPairs> sigma_{}, w_{};
+  std::array<Slot, kFastQuestMaxPairs + 1> slots_;
 };
 
 struct Candidate {
@@ -122,6 +384,10 @@ struct FaultMonitor::Impl {
   bool gyro_suspect = false;  // a gyro fault since the last exposure group
 
   std::vector<TrackerState> trackers;
+  // Scratch of solve(), reused.
+  ScreenQuest quest_;
+  std::vector<StarObservation> obs_;
+  std::vector<VectorPair> pairs_;
   // Per event index: running sum of the lag estimates (time-shift events).
   std::vector<double> lag_sum;
 
@@ -197,10 +463,12 @@ struct FaultMonitor::Impl {
 
   // QUEST on the exposure, dropping the worst star while the set is not self-consistent
   // (χ²(2n − 3) at the solution); nothing when fewer than two separated stars remain.
-  std::optional<Solution> solve(const StarExposure& e) const {
+  std::optional<Solution> solve(const StarExposure& e) {
     if (e.tracker >= p.trackers.size()) return std::nullopt;
     const Quaternion& q_B_S = p.trackers[e.tracker].q_B_S;
-    std::vector<StarObservation> obs;
+    // obs_ and pairs_ keep their capacity (and their stars' strings) from exposure to exposure.
+    std::vector<StarObservation>& obs = obs_;
+    obs.clear();
     for (const StarObservation& o : e.stars) {
       if (!usable(e, o)) continue;
       obs.push_back(o);
@@ -218,17 +486,14 @@ struct FaultMonitor::Impl {
         }
       }
       if (!separated) return std::nullopt;
-      std::vector<VectorPair> pairs;
-      pairs.reserve(obs.size());
+      std::vector<VectorPair>& pairs = pairs_;
+      pairs.clear();
       for (const StarObservation& o : obs) pairs.push_back(VectorPair{rotate(q_B_S, o.b_S), o.r_I, o.sigma});
       Solution s;
-      try {
-        const WahbaSolution w = quest(std::span<const VectorPair>(pairs));
-        s.q_I_B = w.q_I_B.normalized();
-        s.P = 0.5 * (w.P_dtheta + w.P_dtheta.transpose());
-      } catch (const std::invalid_argument&) {
-        return std::nullopt;
-      }
+      const std::optional<ScreenQuest::Result> w = quest_.solve(std::span<const VectorPair>(pairs));
+      if (!w) return std::nullopt;
+      s.q_I_B = w->q_I_B.normalized();
+      s.P = 0.5 * (w->P + w->P.transpose());
       if (!s.P.allFinite()) return std::nullopt;
       double chi2 = 0.0, worst = -1.0;
       std::size_t worst_i = 0;
