@@ -58,12 +58,6 @@ double mahalanobis2(const Eigen::Vector3d& d, const Eigen::Matrix3d& S) {
   return d.dot(llt.solve(d));
 }
 
-// A QUEST attitude of one exposure (stars that do not fit the others removed).
-struct Solution {
-  Quaternion q_I_B = Quaternion::identity();
-  Eigen::Matrix3d P = Eigen::Matrix3d::Identity();
-};
-
 // ---------------------------------------------------------------------------------------------
 // QUEST for the screen, bit for bit hamilton::quest() (wahba.cpp) on the screen's pairs, without
 // its allocations and without the work whose result the screen never reads:
@@ -216,16 +210,143 @@ Eigen::Vector4d quest_vector(const KParts& k, double lam) {
   return v;
 }
 
+// wahba.cpp's information_inverse on n pairs (unit references r, weights w = (σ_min/σ)²) at
+// q_I_B; false where it throws. One JacobiSVD<MatrixXd> per J size and thread, reused.
+bool information_inverse(std::size_t n, const Eigen::Vector3d* r, const double* w, double sigma_min,
+                         const Quaternion& q_I_B, Eigen::Matrix3d& P) {
+  constexpr double kUniqueTolerance = 1e3 * std::numeric_limits<double>::epsilon();
+  struct Slot {
+    Eigen::MatrixXd J;
+    std::unique_ptr<Eigen::JacobiSVD<Eigen::MatrixXd>> svd;
+  };
+  thread_local std::array<Slot, kFastQuestMaxPairs + 1> slots;
+  Slot& slot = slots[n];
+  if (!slot.svd) {
+    slot.J.resize(3 * static_cast<Eigen::Index>(n), 3);
+    slot.svd = std::make_unique<Eigen::JacobiSVD<Eigen::MatrixXd>>(slot.J.rows(), 3, Eigen::ComputeThinV);
+  }
+  Eigen::MatrixXd& J = slot.J;
+  for (Eigen::Index i = 0; i < static_cast<Eigen::Index>(n); ++i) {
+    const std::size_t k = static_cast<std::size_t>(i);
+    J.middleRows<3>(3 * i) = std::sqrt(w[k]) * skew(transform(q_I_B, r[k]));
+  }
+  const Eigen::JacobiSVD<Eigen::MatrixXd>& svd = slot.svd->compute(J, Eigen::ComputeThinV);
+  if (svd.info() != Eigen::Success) return false;
+  const Eigen::Vector3d sv = svd.singularValues();
+  const double rcond_J = sv[0] > 0.0 ? sv[2] / sv[0] : 0.0;
+  if (!(rcond_J > kUniqueTolerance)) return false;
+  const Eigen::Matrix3d V = svd.matrixV();
+  const double scale = sigma_min * sigma_min;
+  const Eigen::Vector3d inv = sv.cwiseAbs2().cwiseInverse() * scale;
+  const Eigen::Matrix3d Pf = V * inv.asDiagonal() * V.transpose();
+  P = 0.5 * (Pf + Pf.transpose());
+  return true;
+}
+
+// Largest condition numbers for which the covariance is left to be computed when needed: the
+// rounding of either covariance (closed form, SVD) and of the χ² test is then ≤ ~1e-7 relative,
+// ten times inside kLazyMargin.
+constexpr double kLazyMaxCondition = 1e6;
+constexpr double kLazyMargin = 1e-6;
+
+// For symmetric 3×3 A: true when A is surely positive definite with λ_max/λ_min ≤ max_cond,
+// from λ_max ≤ tr and λ_min ≥ det/κ (κ: sum of the principal 2×2 minors; with all λ > 0).
+bool surely_conditioned(const Eigen::Matrix3d& A, double max_cond, double& det, double& kappa) {
+  const double tr = A.trace();
+  kappa = A(1, 1) * A(2, 2) - A(1, 2) * A(2, 1) + A(0, 0) * A(2, 2) - A(0, 2) * A(2, 0) + A(0, 0) * A(1, 1) -
+          A(0, 1) * A(1, 0);
+  det = A.determinant();
+  return tr > 0.0 && kappa > 0.0 && det > 0.0 && std::isfinite(tr * kappa) && tr * kappa <= max_cond * det;
+}
+
+// A QUEST attitude of one exposure (stars that do not fit the others removed) and its covariance
+// P, which is hamilton::quest()'s P_dtheta, symmetrized. P is computed (the SVD of a 3n × 3
+// matrix) only when read: the screen's pass test on a clean exposure does not need it
+// (surely_passes), the rarer paths (failures, confirmation, restarts) call P().
+struct Solution {
+  Quaternion q_I_B = Quaternion::identity();
+
+  const Eigen::Matrix3d& P() const {
+    if (lazy_n_ > 0) {
+      Eigen::Matrix3d W;
+      // Cannot fail: surely_conditioned held for F, so the SVD's rcond test passes (rcond_J ≥
+      // 1/√kLazyMaxCondition) and P is finite.
+      information_inverse(lazy_n_, r_.data(), w_.data(), sigma_min_, q_P_, W);
+      P_ = 0.5 * (W + W.transpose());
+      lazy_n_ = 0;
+    }
+    return P_;
+  }
+  void set_P(const Eigen::Matrix3d& P) {
+    P_ = P;
+    lazy_n_ = 0;
+  }
+
+  // Sets up the lazy P for n ≤ kLazyPairs pairs; false (nothing set) when the information is not
+  // surely well conditioned, or n is larger.
+  // quest()'s P is that at its q, q_P (q_I_B is q_P normalized once more).
+  bool set_lazy(const Quaternion& q_P, std::size_t n, const Eigen::Vector3d* r, const double* w, double sigma_min) {
+    if (n > kLazyPairs) return false;
+    // F = Σ wᵢ (I − b̂ᵢb̂ᵢᵀ) at q, and its closed-form inverse: the same P to ~1e-9 relative
+    // (both within ~c ε cond F of the exact one), used only to prove a pass test.
+    Eigen::Matrix3d F = Eigen::Matrix3d::Zero();
+    for (std::size_t i = 0; i < n; ++i) {
+      const Eigen::Vector3d b = transform(q_P, r[i]);
+      F += w[i] * (Eigen::Matrix3d::Identity() - b * b.transpose());
+    }
+    double det = 0.0, kappa = 0.0;
+    if (!surely_conditioned(F, kLazyMaxCondition, det, kappa)) return false;
+    // |P| ≤ σ_min² / λ_min(F) ≤ σ_min² κ / det: finite with room.
+    if (!(sigma_min * sigma_min * (kappa / det) < 1e290)) return false;
+    Eigen::Matrix3d adj;
+    for (int i = 0; i < 3; ++i) {
+      for (int j = 0; j < 3; ++j) {
+        const int i1 = (i + 1) % 3, i2 = (i + 2) % 3, j1 = (j + 1) % 3, j2 = (j + 2) % 3;
+        adj(j, i) = F(i1, j1) * F(i2, j2) - F(i1, j2) * F(i2, j1);
+      }
+    }
+    approx_P_ = (sigma_min * sigma_min / det) * adj;
+    approx_P_ = 0.5 * (approx_P_ + approx_P_.transpose()).eval();
+    for (std::size_t i = 0; i < n; ++i) {
+      r_[i] = r[i];
+      w_[i] = w[i];
+    }
+    sigma_min_ = sigma_min;
+    q_P_ = q_P;
+    lazy_n_ = n;
+    return true;
+  }
+
+  // True when mahalanobis2(d, S_pred + P()) ≤ gate is certain without computing P(): with the
+  // closed-form P̃ (P ≽ (1 − kLazyMargin) P̃ given the rounding above), S ≽ S_lb = S_pred +
+  // (1 − kLazyMargin) P̃, so dᵀS⁻¹d ≤ dᵀS_lb⁻¹d; the LLT's rounding on S (condition ≤ 1e6) is
+  // covered by the factor (1 + kLazyMargin). False: decide with P() (exactly as before).
+  bool surely_passes(const Eigen::Vector3d& d, const Eigen::Matrix3d& S_pred, double gate) const {
+    if (lazy_n_ == 0) return false;
+    const Eigen::Matrix3d S_lb = S_pred + (1.0 - kLazyMargin) * approx_P_;
+    double det = 0.0, kappa = 0.0;
+    if (!surely_conditioned(0.5 * (S_lb + S_lb.transpose()), kLazyMaxCondition, det, kappa)) return false;
+    const double m = mahalanobis2(d, S_lb);
+    return m * (1.0 + kLazyMargin) <= gate;
+  }
+
+ private:
+  static constexpr std::size_t kLazyPairs = 16;
+  mutable Eigen::Matrix3d P_ = Eigen::Matrix3d::Identity();
+  mutable std::size_t lazy_n_ = 0;  // > 0: P_ not yet computed from the fields below
+  Eigen::Matrix3d approx_P_ = Eigen::Matrix3d::Identity();
+  std::array<Eigen::Vector3d, kLazyPairs> r_;
+  std::array<double, kLazyPairs> w_{};
+  double sigma_min_ = 0.0;
+  Quaternion q_P_ = Quaternion::identity();
+};
+
 class ScreenQuest {
  public:
-  struct Result {
-    Quaternion q_I_B = Quaternion::identity();
-    Eigen::Matrix3d P = Eigen::Matrix3d::Identity();
-  };
-
-  // hamilton::quest(pairs) → q_I_B and P_dtheta; nothing where it throws WahbaError.
+  // hamilton::quest(pairs) → q_I_B (normalized again, as the screen did) and P_dtheta
+  // (symmetrized, finite); nothing where quest() throws WahbaError or P is not finite.
   // Precondition (the screen's usable stars): finite non-zero directions, finite σ > 0.
-  std::optional<Result> solve(std::span<const VectorPair> pairs) {
+  std::optional<Solution> solve(std::span<const VectorPair> pairs) {
     const std::size_t n = pairs.size();
     if (n < 2 || n > kFastQuestMaxPairs) return exact(pairs);
     double sigma_min = std::numeric_limits<double>::infinity();
@@ -265,10 +386,11 @@ class ScreenQuest {
       }
     }
     const Quaternion q_Iprime_B = Quaternion::from_xyzw(v).normalized();
-    Result out;
-    out.q_I_B = canonical(undo_turn(q_Iprime_B, frame).normalized());
-    if (!information_inverse(n, sigma_min, out.q_I_B, out.P)) return std::nullopt;
-    return out;
+    const Quaternion q = canonical(undo_turn(q_Iprime_B, frame).normalized());
+    Solution out;
+    out.q_I_B = q.normalized();
+    if (out.set_lazy(q, n, r_.data(), w_.data(), sigma_min)) return out;
+    return eager(n, sigma_min, q, out);
   }
 
  private:
@@ -277,48 +399,31 @@ class ScreenQuest {
     return v / n;
   }
 
-  static std::optional<Result> exact(std::span<const VectorPair> pairs) {
+  std::optional<Solution> eager(std::size_t n, double sigma_min, const Quaternion& q, Solution out) {
+    Eigen::Matrix3d W;
+    if (!information_inverse(n, r_.data(), w_.data(), sigma_min, q, W)) return std::nullopt;
+    const Eigen::Matrix3d P = 0.5 * (W + W.transpose());
+    if (!P.allFinite()) return std::nullopt;
+    out.set_P(P);
+    return out;
+  }
+
+  static std::optional<Solution> exact(std::span<const VectorPair> pairs) {
     try {
       const WahbaSolution w = quest(pairs);
-      return Result{w.q_I_B, w.P_dtheta};
+      Solution s;
+      s.q_I_B = w.q_I_B.normalized();
+      const Eigen::Matrix3d P = 0.5 * (w.P_dtheta + w.P_dtheta.transpose());
+      if (!P.allFinite()) return std::nullopt;
+      s.set_P(P);
+      return s;
     } catch (const std::invalid_argument&) {
       return std::nullopt;
     }
   }
 
-  // wahba.cpp's information_inverse; false where it throws.
-  bool information_inverse(std::size_t n, double sigma_min, const Quaternion& q_I_B, Eigen::Matrix3d& P) {
-    constexpr double kUniqueTolerance = 1e3 * std::numeric_limits<double>::epsilon();
-    Slot& slot = slots_[n];
-    if (!slot.svd) {
-      slot.J.resize(3 * static_cast<Eigen::Index>(n), 3);
-      slot.svd = std::make_unique<Eigen::JacobiSVD<Eigen::MatrixXd>>(slot.J.rows(), 3, Eigen::ComputeThinV);
-    }
-    Eigen::MatrixXd& J = slot.J;
-    for (Eigen::Index i = 0; i < static_cast<Eigen::Index>(n); ++i) {
-      const std::size_t k = static_cast<std::size_t>(i);
-      J.middleRows<3>(3 * i) = std::sqrt(w_[k]) * skew(transform(q_I_B, r_[k]));
-    }
-    const Eigen::JacobiSVD<Eigen::MatrixXd>& svd = slot.svd->compute(J, Eigen::ComputeThinV);
-    if (svd.info() != Eigen::Success) return false;
-    const Eigen::Vector3d sv = svd.singularValues();
-    const double rcond_J = sv[0] > 0.0 ? sv[2] / sv[0] : 0.0;
-    if (!(rcond_J > kUniqueTolerance)) return false;
-    const Eigen::Matrix3d V = svd.matrixV();
-    const double scale = sigma_min * sigma_min;
-    const Eigen::Vector3d inv = sv.cwiseAbs2().cwiseInverse() * scale;
-    const Eigen::Matrix3d Pf = V * inv.asDiagonal() * V.transpose();
-    P = 0.5 * (Pf + Pf.transpose());
-    return true;
-  }
-
-  struct Slot {
-    Eigen::MatrixXd J;
-    std::unique_ptr<Eigen::JacobiSVD<Eigen::MatrixXd>> svd;
-  };
   std::array<Eigen::Vector3d, kFastQuestMaxPairs> b_, r_;
   std::array<double, kFastQuestMaxPairs> sigma_{}, w_{};
-  std::array<Slot, kFastQuestMaxPairs + 1> slots_;
 };
 
 struct Candidate {
@@ -365,7 +470,10 @@ struct FaultMonitor::Impl {
   Mekf ref;
   bool confirmed = false;
 
-  std::deque<Raw> incoming;  // items after the last finalized gyro sample
+  // Items after the last finalized gyro sample: a few at a time, so a vector whose prefix is erased
+  // (it keeps its capacity; a deque allocated and freed a node every few samples).
+  std::vector<Raw> incoming;
+  std::vector<ScreenedItem> group_;  // finalize_pending's exposure group, reused
   std::deque<ScreenedItem> held;  // screened, awaiting confirmation
   std::size_t held_base = 0;      // sequence number of held.front()
   std::vector<bool> held_pending;  // parallel to held (resized lazily; see pending())
@@ -489,12 +597,9 @@ struct FaultMonitor::Impl {
       std::vector<VectorPair>& pairs = pairs_;
       pairs.clear();
       for (const StarObservation& o : obs) pairs.push_back(VectorPair{rotate(q_B_S, o.b_S), o.r_I, o.sigma});
-      Solution s;
-      const std::optional<ScreenQuest::Result> w = quest_.solve(std::span<const VectorPair>(pairs));
-      if (!w) return std::nullopt;
-      s.q_I_B = w->q_I_B.normalized();
-      s.P = 0.5 * (w->P + w->P.transpose());
-      if (!s.P.allFinite()) return std::nullopt;
+      const std::optional<Solution> solved = quest_.solve(std::span<const VectorPair>(pairs));
+      if (!solved) return std::nullopt;
+      const Solution& s = *solved;
       double chi2 = 0.0, worst = -1.0;
       std::size_t worst_i = 0;
       for (std::size_t i = 0; i < obs.size(); ++i) {
@@ -542,10 +647,8 @@ struct FaultMonitor::Impl {
   void finish() {
     finalize_pending(nullptr);
     // Exposures after the last gyro sample: no gyro covers them; the estimators reject them.
-    while (!incoming.empty()) {
-      release_or_hold(std::move(incoming.front().item), false);
-      incoming.pop_front();
-    }
+    for (Raw& r : incoming) release_or_hold(std::move(r.item), false);
+    incoming.clear();
     if (!confirmed) {
       for (const Candidate& c : candidates) exclude_held(c, FaultKind::initialization_unconfirmed);
       candidates.clear();
@@ -573,7 +676,8 @@ struct FaultMonitor::Impl {
     const double dt = have_gyro ? g.gyro.t - last_gyro.t : 0.0;
     if (have_gyro) screen_rate(g, dt, next);
     // Exposures (and passthrough samples) before the pending sample, grouped by time.
-    std::vector<ScreenedItem> group;
+    std::vector<ScreenedItem>& group = group_;
+    group.clear();
     for (std::size_t i = 0; i < before; ++i) {
       Raw& r = incoming[i];
       if (r.item.kind == ScreenedItem::Kind::gyro) {
@@ -818,7 +922,7 @@ struct FaultMonitor::Impl {
       for (std::size_t c = 0; c < candidates.size(); ++c) {
         if (entries[i].echo && candidates[c].echo) continue;
         const auto [q, P] = candidate_at(candidates[c], g, t);
-        const double m = mahalanobis2(boxminus(entries[i].s.q_I_B, q), P + entries[i].s.P);
+        const double m = mahalanobis2(boxminus(entries[i].s.q_I_B, q), P + entries[i].s.P());
         if (m <= gate3 && m < best) {
           best = m;
           best_entry = i;
@@ -828,7 +932,7 @@ struct FaultMonitor::Impl {
       }
       for (std::size_t k = 0; k < entries.size(); ++k) {
         if (k == i || entries[k].tracker == entries[i].tracker || (entries[i].echo && entries[k].echo)) continue;
-        const double m = mahalanobis2(boxminus(entries[i].s.q_I_B, entries[k].s.q_I_B), entries[i].s.P + entries[k].s.P);
+        const double m = mahalanobis2(boxminus(entries[i].s.q_I_B, entries[k].s.q_I_B), entries[i].s.P() + entries[k].s.P());
         if (m <= gate3 && m < best) {
           best = m;
           best_entry = i;
@@ -852,7 +956,7 @@ struct FaultMonitor::Impl {
             if (a.echo || a.tracker != b.tracker || !(b.t0 > a.t0)) continue;
             const double t12 = b.t0 - a.t0, t23 = t - b.t0;
             const Eigen::Vector3d dw = boxminus(b.q0, a.q0) / t12 - boxminus(entries[i].s.q_I_B, b.q0) / t23;
-            const Eigen::Matrix3d C = (a.P0 + b.P0) / (t12 * t12) + (b.P0 + entries[i].s.P) / (t23 * t23) +
+            const Eigen::Matrix3d C = (a.P0 + b.P0) / (t12 * t12) + (b.P0 + entries[i].s.P()) / (t23 * t23) +
                                       2.0 * b.P0 / (t12 * t23);
             const double lmax = C.trace();
             if (dw.norm() <= std::sqrt(gate3 * lmax) + p.max_angular_acceleration * 0.5 * (t12 + t23)) {
@@ -871,10 +975,10 @@ struct FaultMonitor::Impl {
         c.tracker = e.tracker;
         c.t0 = c.t_cur = t;
         c.q = e.s.q_I_B;
-        c.P = e.s.P;
+        c.P = e.s.P();
         c.echo = e.echo;
         c.q0 = e.s.q_I_B;
-        c.P0 = e.s.P;
+        c.P0 = e.s.P();
         candidates.push_back(c);
       }
       while (candidates.size() > p.max_candidates || (held.size() > kMaxHeld && !candidates.empty())) {
@@ -893,7 +997,7 @@ struct FaultMonitor::Impl {
       const auto [q, P] = candidate_at(candidates[c], g, t);
       const bool ok = triple ? (c == triple->first || c == triple->second)
                              : anchor_candidate == c ||
-                                   mahalanobis2(boxminus(q, confirming.q_I_B), P + confirming.P) <= gate3;
+                                   mahalanobis2(boxminus(q, confirming.q_I_B), P + confirming.P()) <= gate3;
       trusted_candidate[c] = ok;
       if (ok && !first) first = c;
     }
@@ -903,7 +1007,7 @@ struct FaultMonitor::Impl {
     std::vector<bool> trusted_entry(entries.size(), false);
     for (std::size_t i = 0; i < entries.size(); ++i) {
       trusted_entry[i] = i == *best_entry || anchor_entry == i ||
-                         (!triple && mahalanobis2(boxminus(entries[i].s.q_I_B, confirming.q_I_B), entries[i].s.P + confirming.P) <= gate3);
+                         (!triple && mahalanobis2(boxminus(entries[i].s.q_I_B, confirming.q_I_B), entries[i].s.P() + confirming.P()) <= gate3);
       if (!trusted_entry[i]) {
         ScreenedItem& item = held[entries[i].seq - held_base];
         item.excluded = true;
@@ -926,7 +1030,7 @@ struct FaultMonitor::Impl {
       const std::size_t i = anchor_entry != kNone ? std::min(anchor_entry, *best_entry) : *best_entry;
       init_seq = entries[i].seq;
       init_q = entries[i].s.q_I_B;
-      init_P = entries[i].s.P;
+      init_P = entries[i].s.P();
       init_t = t;
     }
     confirmed = true;
@@ -987,8 +1091,12 @@ struct FaultMonitor::Impl {
       k.sol = solve(group[i].exposure);
       if (!k.sol) continue;
       k.d = boxminus(k.sol->q_I_B, q_pred);
-      k.S = P_pred + k.sol->P;
-      k.pass = mahalanobis2(k.d, k.S) <= gate3;
+      if (k.sol->surely_passes(k.d, P_pred, gate3)) {
+        k.pass = true;  // k.S is read only after a failure
+      } else {
+        k.S = P_pred + k.sol->P();
+        k.pass = mahalanobis2(k.d, k.S) <= gate3;
+      }
       if (k.pass) {
         any_pass = true;
       } else {
@@ -1006,7 +1114,7 @@ struct FaultMonitor::Impl {
         for (std::size_t b = a + 1; b < fails.size() && !blame_gyro_from; ++b) {
           const Test& tb = tests[fails[b]];
           if (tb.echo || group[fails[a]].exposure.tracker == group[fails[b]].exposure.tracker) continue;
-          if (mahalanobis2(boxminus(ta.sol->q_I_B, tb.sol->q_I_B), ta.sol->P + tb.sol->P) <= gate3) {
+          if (mahalanobis2(boxminus(ta.sol->q_I_B, tb.sol->q_I_B), ta.sol->P() + tb.sol->P()) <= gate3) {
             blame_gyro_from = fails[a];
           }
         }
@@ -1043,7 +1151,7 @@ struct FaultMonitor::Impl {
         } else if (recent) {
           const Eigen::Vector3d moved_star = boxminus(k.sol->q_I_B, ts.last->q_I_B);
           const Eigen::Vector3d moved_gyro = boxminus(q_pred, ts.last_pred);
-          const Eigen::Matrix3d C = k.sol->P + ts.last->P;
+          const Eigen::Matrix3d C = k.sol->P() + ts.last->P();
           const double tau = t - ts.last_t;
           const Eigen::Matrix3d C_gyro = C + (p.gyro.arw * p.gyro.arw * tau) * Eigen::Matrix3d::Identity() +
                                          tau * tau * s.P.bottomRightCorner<3, 3>();
@@ -1159,7 +1267,7 @@ struct FaultMonitor::Impl {
   }
 
   void restart_reference(double t, const Solution& s, const Eigen::Vector3d& bias_B) {
-    ref.initialize(t, s.q_I_B, s.P, bias_B);
+    ref.initialize(t, s.q_I_B, s.P(), bias_B);
   }
 
   // The rate the star attitudes imply, against the gyro's (known or inferred) range.
@@ -1171,7 +1279,7 @@ struct FaultMonitor::Impl {
     // The true rate the stars imply, in G; the reading adds the bias, bounded by its prior (the
     // reference's estimate may have absorbed the clipped rate).
     const Eigen::Vector3d w_G = R_B_G.transpose() * w_B;
-    const double sd = std::sqrt((s.P.trace() + ts.last_good->P.trace()) * gate1) / tau + std::sqrt(gate1) * bias_sigma;
+    const double sd = std::sqrt((s.P().trace() + ts.last_good->P().trace()) * gate1) / tau + std::sqrt(gate1) * bias_sigma;
     for (int i = 0; i < 3; ++i) {
       if (std::isfinite(rail[i]) && std::abs(w_G[i]) > rail[i] + sd) {
         report(FaultKind::gyro_saturation, std::nullopt, ts.last_good_t, t, 1, true,
