@@ -244,9 +244,10 @@ bool information_inverse(std::size_t n, const Eigen::Vector3d* r, const double* 
 }
 
 // Largest condition numbers for which the covariance is left to be computed when needed: the
-// rounding of either covariance (closed form, SVD) and of the χ² test is then ≤ ~1e-7 relative,
-// ten times inside kLazyMargin.
-constexpr double kLazyMaxCondition = 1e6;
+// rounding of either covariance (closed form, SVD: ~c ε cond, c ≲ 100 n) and of the χ² test is then
+// ≤ ~4e-8 relative (n ≤ 16), 25 times inside kLazyMargin. (A star tracker's F: cond ≈ 2/θ² for a
+// field of stars spread over θ, a few hundred; 1e5 is θ ≈ 0.26°.)
+constexpr double kLazyMaxCondition = 1e5;
 constexpr double kLazyMargin = 1e-6;
 
 // For symmetric 3×3 A: true when A is surely positive definite with λ_max/λ_min ≤ max_cond,
@@ -319,7 +320,7 @@ struct Solution {
 
   // True when mahalanobis2(d, S_pred + P()) ≤ gate is certain without computing P(): with the
   // closed-form P̃ (P ≽ (1 − kLazyMargin) P̃ given the rounding above), S ≽ S_lb = S_pred +
-  // (1 − kLazyMargin) P̃, so dᵀS⁻¹d ≤ dᵀS_lb⁻¹d; the LLT's rounding on S (condition ≤ 1e6) is
+  // (1 − kLazyMargin) P̃, so dᵀS⁻¹d ≤ dᵀS_lb⁻¹d; the LLT's rounding on S (condition ≤ kLazyMaxCondition) is
   // covered by the factor (1 + kLazyMargin). False: decide with P() (exactly as before).
   bool surely_passes(const Eigen::Vector3d& d, const Eigen::Matrix3d& S_pred, double gate) const {
     if (lazy_n_ == 0) return false;
@@ -671,7 +672,7 @@ struct FaultMonitor::Impl {
       return r.item.kind == ScreenedItem::Kind::gyro && !r.passthrough;
     });
     if (pending == incoming.end()) return;
-    ScreenedItem g = pending->item;
+    ScreenedItem g = std::move(pending->item);  // erased below
     const std::size_t before = static_cast<std::size_t>(pending - incoming.begin());
     const double dt = have_gyro ? g.gyro.t - last_gyro.t : 0.0;
     if (have_gyro) screen_rate(g, dt, next);
@@ -690,8 +691,9 @@ struct FaultMonitor::Impl {
     }
     flush_group(group, g);
     incoming.erase(incoming.begin(), incoming.begin() + static_cast<std::ptrdiff_t>(before) + 1);
-    process_gyro(g);
-    last_gyro = g.gyro;
+    const GyroSample sample = g.gyro;
+    process_gyro(std::move(g));
+    last_gyro = sample;
     last_dt = dt;
     have_gyro = true;
   }
@@ -785,7 +787,7 @@ struct FaultMonitor::Impl {
   // Gyro sample into the reference / the candidates
   // ---------------------------------------------------------------------------------------------
 
-  void process_gyro(const ScreenedItem& g) {
+  void process_gyro(ScreenedItem g) {
     if (!confirmed) {
       if (have_gyro) {
         for (Candidate& c : candidates) propagate_candidate(c, g.gyro, g.gyro.t);
@@ -793,7 +795,7 @@ struct FaultMonitor::Impl {
         for (Candidate& c : candidates) c.t_cur = std::max(c.t_cur, g.gyro.t);
       }
     }
-    release_or_hold(g, false);
+    release_or_hold(std::move(g), false);
   }
 
   void propagate_candidate(Candidate& c, const GyroSample& g, double t_to) const {
