@@ -266,8 +266,10 @@ void run_mekf(const io::DatasetInfo& info, const MekfParameters& params, const E
     if (!drained.epochs.empty() || !drained.outside.empty()) on_epochs(drained);
   };
   screening_changed = false;
+  std::vector<ScreenedItem> screened;  // reused: no allocation per gyro sample
   const auto drain_monitor = [&] {
-    for (ScreenedItem& item : monitor->take_output()) {
+    monitor->take_output(screened);
+    for (ScreenedItem& item : screened) {
       if (item.kind == ScreenedItem::Kind::gyro) {
         screening_changed = screening_changed || item.repaired;
         use_gyro(item.gyro);

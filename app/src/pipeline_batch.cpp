@@ -93,8 +93,10 @@ RecordScan scan_record(const io::DatasetInfo& info, const FilterInputs& in, cons
     ++s.attitudes;
     attitude_times.push_back(a.t);
   };
+  std::vector<ScreenedItem> screened;  // reused: no allocation per gyro sample
   const auto drain = [&] {
-    for (ScreenedItem& item : monitor->take_output()) {
+    monitor->take_output(screened);
+    for (ScreenedItem& item : screened) {
       if (item.kind == ScreenedItem::Kind::gyro) {
         on_gyro(item.gyro, item.repaired);
       } else {

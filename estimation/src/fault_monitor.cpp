@@ -1318,6 +1318,11 @@ void FaultMonitor::finish() { impl_->finish(); }
 bool FaultMonitor::confirmed() const { return impl_->confirmed; }
 const std::vector<FaultEvent>& FaultMonitor::events() const { return impl_->events; }
 
+void FaultMonitor::take_output(std::vector<ScreenedItem>& out) {
+  out.clear();
+  out.swap(impl_->out);  // both keep their capacity
+}
+
 std::vector<ScreenedItem> FaultMonitor::take_output() {
   std::vector<ScreenedItem> out = std::move(impl_->out);
   impl_->out.clear();

@@ -68,8 +68,9 @@ std::size_t compare(const SimData& d, const FaultMonitorParameters& p) {
   FaultMonitor fast(p);
   reference::FaultMonitor ref(p);
   std::size_t next = 0, k = 0;
+  std::vector<ScreenedItem> a;  // the reusing take_output (the pipeline's), against the returning one
   const auto drain = [&] {
-    const std::vector<ScreenedItem> a = fast.take_output();
+    fast.take_output(a);
     const std::vector<ScreenedItem> b = ref.take_output();
     EXPECT_EQ(a.size(), b.size()) << "after " << k << " items";
     for (std::size_t i = 0; i < std::min(a.size(), b.size()); ++i) expect_same_item(a[i], b[i], k + i);

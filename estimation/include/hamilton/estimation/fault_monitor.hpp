@@ -148,6 +148,10 @@ class FaultMonitor {
 
   /// The screened items since the last call, in input order (moved out).
   std::vector<ScreenedItem> take_output();
+  /// The same into `out` (its previous content discarded): a caller that passes the same vector
+  /// at every step allocates nothing once the buffers have grown (the monitor keeps the other
+  /// buffer). Use this one in a loop over every gyro sample.
+  void take_output(std::vector<ScreenedItem>& out);
   /// Every fault so far (the last event of a kind may still grow).
   const std::vector<FaultEvent>& events() const;
   /// True once an initialization has been confirmed.
