@@ -68,8 +68,9 @@ double mahalanobis2(const Eigen::Vector3d& d, const Eigen::Matrix3d& S) {
 //     when a bound cannot prove it, hamilton::quest() itself decides (and computes everything);
 //   * the loss (WahbaSolution::loss) is not computed: the screen does not read it;
 //   * the covariance is the same JacobiSVD<MatrixXd> of the same J, one solver object per J size
-//     kept from exposure to exposure (compute() on an allocated object of the same size does
-//     not allocate; its arithmetic is that of a fresh object).
+//     (and thread) kept from exposure to exposure (compute() on an allocated object of the same
+//     size does not allocate; its arithmetic is that of a fresh object), and it is computed only
+//     when read (Solution::P(); Solution::surely_passes proves a clean exposure's χ² test without it).
 // The remaining steps (normalization with hypot, weights, profile matrix, λ_max by Newton, the
 // adjugate vector and the frame turns) are wahba.cpp's expressions on the same Eigen types.
 // ---------------------------------------------------------------------------------------------
