@@ -13,6 +13,7 @@
 #include <cmath>
 #include <numbers>
 #include <string>
+#include <type_traits>
 #include <utility>
 
 namespace hamilton {
@@ -1003,81 +1004,102 @@ void Mekf::update_with_stars_calibrated(Group& g) {
   // The body rate at the group's time, a constant of every star's latency model: the gyro sample
   // covering it, corrected with the current k̂ and b̂.
   const Eigen::Vector3d omega_B = rate_matrix_ * last_omega_G_ - state_.bias_B;
-  Eigen::MatrixXd Pf;
-  Eigen::Matrix<double, Eigen::Dynamic, 2> PHt(N, 2), LPHt(N, 2), K(N, 2);
-  Eigen::Matrix<double, Eigen::Dynamic, 4> U(N, 4), V(N, 4);
-  Eigen::VectorXd dx(N);
-  for (const ExposureStars& ex : g.exposures) {
-    Quaternion q = state_.q_I_B;
-    Eigen::Vector3d b = state_.bias_B;
-    Eigen::VectorXd c = state_.c;
-    assemble(state_, Pf);
-    double nis_sum = 0.0;
-    std::vector<std::size_t> accepted;
-    for (std::size_t k = ex.first; k < ex.first + ex.count; ++k) {
-      const UsableStar& s = g.stars[k];
-      MeasurementRecord& rec = g.records[s.record];
-      const std::optional<Eigen::Index> off_S = cal_layout_.alignment(s.tracker);
-      const std::optional<Eigen::Index> off_L = cal_layout_.latency(s.tracker);
-      const Eigen::Vector3d delta_S = off_S ? Eigen::Vector3d(c.segment<3>(*off_S)) : Eigen::Vector3d::Zero();
-      const double dL = off_L ? c[*off_L] : 0.0;
-      const CalibratedStarResidual r =
-          calibrated_star_residual(q, params_.trackers[s.tracker].q_B_S, delta_S, dL, omega_B, s.obs);
-      // H = [H_θ 0 H_c] has at most 7 nonzero columns (θ, this tracker's δ_S and dL), so P Hᵀ
-      // is formed from those columns of P only, and the Joseph form, L P Lᵀ + σ² K Kᵀ with
-      // L = I − K H, as rank-2 corrections in place (as update_with_stars does for the 6-state).
-      auto times_Ht = [&](const Eigen::MatrixXd& M, Eigen::Matrix<double, Eigen::Dynamic, 2>& out) {
-        out.noalias() = M.leftCols<3>().lazyProduct(r.H_theta.transpose());
-        if (off_S) out.noalias() += M.middleCols<3>(6 + *off_S).lazyProduct(r.H_S.transpose());
-        if (off_L) out.noalias() += M.col(6 + *off_L) * r.H_L.transpose();
-      };
-      times_Ht(Pf, PHt);
-      Eigen::Matrix2d HPHt = r.H_theta * PHt.topRows<3>();
-      if (off_S) HPHt += r.H_S * PHt.middleRows<3>(6 + *off_S);
-      if (off_L) HPHt += r.H_L * PHt.row(6 + *off_L);
-      const double var = s.obs.sigma * s.obs.sigma;
-      const Eigen::Matrix2d S = HPHt + var * Eigen::Matrix2d::Identity();
-      const Eigen::Matrix2d S_inv = S.inverse();
-      const double nis = r.y.dot(S_inv * r.y);
-      rec.residual.head<2>() = r.y;
-      rec.nis = nis;
-      g.considered = true;
-      if (params_.gating && !(nis <= coeffs_.star_gate)) {
-        rec.verdict = Verdict::rejected_star_gate;
+  Eigen::VectorXd c(n);
+  std::vector<std::size_t> accepted;
+  // The body for an augmented size NN known at compile time (the common layouts below: the
+  // matrices live on the stack and the rank-4 products unroll) or Eigen::Dynamic (any layout);
+  // both run the same operations in the same order.
+  auto run = [&]<int NN>(std::integral_constant<int, NN>) {
+    using MatN = Eigen::Matrix<double, NN, NN>;
+    using MatN2 = Eigen::Matrix<double, NN, 2>;
+    using MatN4 = Eigen::Matrix<double, NN, 4>;
+    MatN Pf(N, N);
+    MatN2 PHt(N, 2), LPHt(N, 2), K(N, 2);
+    MatN4 U(N, 4), V(N, 4);
+    Eigen::Matrix<double, NN, 1> dx(N);
+    for (const ExposureStars& ex : g.exposures) {
+      Quaternion q = state_.q_I_B;
+      Eigen::Vector3d b = state_.bias_B;
+      c = state_.c;
+      Pf.template topLeftCorner<6, 6>() = state_.P;
+      Pf.topRightCorner(6, n) = state_.P_xc;
+      Pf.bottomLeftCorner(n, 6) = state_.P_xc.transpose();
+      Pf.bottomRightCorner(n, n) = state_.P_cc;
+      double nis_sum = 0.0;
+      accepted.clear();
+      for (std::size_t k = ex.first; k < ex.first + ex.count; ++k) {
+        const UsableStar& s = g.stars[k];
+        MeasurementRecord& rec = g.records[s.record];
+        const std::optional<Eigen::Index> off_S = cal_layout_.alignment(s.tracker);
+        const std::optional<Eigen::Index> off_L = cal_layout_.latency(s.tracker);
+        const Eigen::Vector3d delta_S = off_S ? Eigen::Vector3d(c.segment<3>(*off_S)) : Eigen::Vector3d::Zero();
+        const double dL = off_L ? c[*off_L] : 0.0;
+        const CalibratedStarResidual r =
+            calibrated_star_residual(q, params_.trackers[s.tracker].q_B_S, delta_S, dL, omega_B, s.obs);
+        // H = [H_θ 0 H_c] has at most 7 nonzero columns (θ, this tracker's δ_S and dL), so P Hᵀ
+        // is formed from those columns of P only, and the Joseph form, L P Lᵀ + σ² K Kᵀ with
+        // L = I − K H, as rank-2 corrections in place (as update_with_stars does for the 6-state).
+        PHt.noalias() = Pf.template leftCols<3>().lazyProduct(r.H_theta.transpose());
+        if (off_S) PHt.noalias() += Pf.template middleCols<3>(6 + *off_S).lazyProduct(r.H_S.transpose());
+        if (off_L) PHt.noalias() += Pf.col(6 + *off_L) * r.H_L.transpose();
+        Eigen::Matrix2d HPHt = r.H_theta * PHt.template topRows<3>();
+        if (off_S) HPHt += r.H_S * PHt.template middleRows<3>(6 + *off_S);
+        if (off_L) HPHt += r.H_L * PHt.row(6 + *off_L);
+        const double var = s.obs.sigma * s.obs.sigma;
+        const Eigen::Matrix2d S = HPHt + var * Eigen::Matrix2d::Identity();
+        const Eigen::Matrix2d S_inv = S.inverse();
+        const double nis = r.y.dot(S_inv * r.y);
+        rec.residual.head<2>() = r.y;
+        rec.nis = nis;
+        g.considered = true;
+        if (params_.gating && !(nis <= coeffs_.star_gate)) {
+          rec.verdict = Verdict::rejected_star_gate;
+          continue;
+        }
+        K.noalias() = PHt * S_inv;
+        dx.noalias() = K * r.y;
+        // The Joseph form as one rank-4 correction: L P = P − K (P Hᵀ)ᵀ, and its P Hᵀ columns
+        // L P Hᵀ = P Hᵀ − K (H P Hᵀ)ᵀ without forming L P; then L P Lᵀ + σ² K Kᵀ =
+        // P − K (P Hᵀ)ᵀ − (L P Hᵀ − σ² K) Kᵀ = P − U Vᵀ with U = [K, L P Hᵀ − σ² K], V = [P Hᵀ, K].
+        LPHt.noalias() = PHt - K * HPHt.transpose();
+        U.template leftCols<2>() = K;
+        U.template rightCols<2>() = LPHt - var * K;
+        V.template leftCols<2>() = PHt;
+        V.template rightCols<2>() = K;
+        Pf.noalias() -= U.lazyProduct(V.transpose());
+        for (Eigen::Index j = 0; j < N; ++j) {
+          for (Eigen::Index i = j + 1; i < N; ++i) Pf(i, j) = Pf(j, i) = 0.5 * (Pf(i, j) + Pf(j, i));
+        }
+        // Reset: δθ into q̂, δb into b̂, δc into ĉ (c is Euclidean).
+        q = boxplus(q, Eigen::Vector3d(dx.template head<3>()));
+        b += dx.template segment<3>(3);
+        c += dx.tail(n);
+        nis_sum += nis;
+        accepted.push_back(s.record);
+      }
+      if (accepted.empty()) continue;
+      const double gate = coeffs_.exposure_gate_for(accepted.size(), params_.exposure_gate_probability);
+      if (params_.gating && !(nis_sum <= gate)) {
+        for (std::size_t r : accepted) g.records[r].verdict = Verdict::rejected_exposure_gate;
         continue;
       }
-      K.noalias() = PHt * S_inv;
-      dx.noalias() = K * r.y;
-      // The Joseph form as one rank-4 correction: L P = P − K (P Hᵀ)ᵀ, and its P Hᵀ columns
-      // L P Hᵀ = P Hᵀ − K (H P Hᵀ)ᵀ without forming L P; then L P Lᵀ + σ² K Kᵀ =
-      // P − K (P Hᵀ)ᵀ − (L P Hᵀ − σ² K) Kᵀ = P − U Vᵀ with U = [K, L P Hᵀ − σ² K], V = [P Hᵀ, K].
-      LPHt.noalias() = PHt - K * HPHt.transpose();
-      U.leftCols<2>() = K;
-      U.rightCols<2>() = LPHt - var * K;
-      V.leftCols<2>() = PHt;
-      V.rightCols<2>() = K;
-      Pf.noalias() -= U.lazyProduct(V.transpose());
-      for (Eigen::Index j = 0; j < N; ++j) {
-        for (Eigen::Index i = j + 1; i < N; ++i) Pf(i, j) = Pf(j, i) = 0.5 * (Pf(i, j) + Pf(j, i));
-      }
-      // Reset: δθ into q̂, δb into b̂, δc into ĉ (c is Euclidean).
-      q = boxplus(q, Eigen::Vector3d(dx.head<3>()));
-      b += dx.segment<3>(3);
-      c += dx.tail(n);
-      nis_sum += nis;
-      accepted.push_back(s.record);
+      state_.q_I_B = q;
+      state_.bias_B = b;
+      state_.c = c;
+      state_.P = Pf.template topLeftCorner<6, 6>();
+      state_.P_xc = Pf.topRightCorner(6, n);
+      state_.P_cc = Pf.bottomRightCorner(n, n);
+      g.any_accepted = true;
     }
-    if (accepted.empty()) continue;
-    const double gate = coeffs_.exposure_gate_for(accepted.size(), params_.exposure_gate_probability);
-    if (params_.gating && !(nis_sum <= gate)) {
-      for (std::size_t r : accepted) g.records[r].verdict = Verdict::rejected_exposure_gate;
-      continue;
-    }
-    state_.q_I_B = q;
-    state_.bias_B = b;
-    state_.c = c;
-    split(Pf, state_);
-    g.any_accepted = true;
+  };
+  // N = 6 + n: gyro (15), gyro and latency of one or two trackers (16, 17), and gyro, alignment
+  // and latency of two trackers (20).
+  switch (N) {
+    case 15: run(std::integral_constant<int, 15>{}); break;
+    case 16: run(std::integral_constant<int, 16>{}); break;
+    case 17: run(std::integral_constant<int, 17>{}); break;
+    case 20: run(std::integral_constant<int, 20>{}); break;
+    default: run(std::integral_constant<int, Eigen::Dynamic>{}); break;
   }
 }
 

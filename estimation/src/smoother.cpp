@@ -7,11 +7,34 @@
 #include <Eigen/Cholesky>
 #include <Eigen/LU>
 
+#if defined(__linux__)
+#include <sys/mman.h>
+#endif
+
 #include <algorithm>
+#include <cstdlib>
 #include <limits>
+#include <new>
 #include <optional>
+#include <type_traits>
 
 namespace hamilton {
+
+namespace detail {
+
+void* allocate_smoother_block() {
+  void* p = std::aligned_alloc(kSmootherBlockBytes, kSmootherBlockBytes);
+  if (!p) throw std::bad_alloc();
+#if defined(__linux__) && defined(MADV_HUGEPAGE)
+  // Advice only: without transparent huge pages the block is faulted in 4 KiB pages as before.
+  (void)madvise(p, kSmootherBlockBytes, MADV_HUGEPAGE);
+#endif
+  return p;
+}
+
+void release_smoother_block(void* p) noexcept { std::free(p); }
+
+}  // namespace detail
 
 namespace {
 
@@ -54,9 +77,8 @@ Nominal rts_step(const Nominal& filtered, const Nominal& pred, const Matrix6d& P
 
 // Where the parts of one epoch's calibration record start (smoother.hpp, cal_stride()).
 struct CalOffsets {
-  explicit CalOffsets(Eigen::Index n)
-      : P_xc(n), P_cc(7 * n), P_xc_pred(7 * n + n * (n + 1) / 2), Phi_xc(13 * n + n * (n + 1) / 2) {}
-  Eigen::Index c = 0, P_xc, P_cc, P_xc_pred, Phi_xc;
+  explicit CalOffsets(Eigen::Index n) : P_xc(n), P_cc(7 * n), Phi_xc(7 * n + n * (n + 1) / 2) {}
+  Eigen::Index c = 0, P_xc, P_cc, Phi_xc;
 };
 
 // The symmetric P_cc from its lower triangle stored by columns.
@@ -92,6 +114,7 @@ RtsSmoother::RtsSmoother(GyroModel gyro, CalibrationLayout layout, Eigen::Vector
     throw SmootherError("RtsSmoother: prior_sigma must have one element per calibration parameter");
   }
   cal_n_ = cal_layout_.size();
+  if (cal_n_ > 0) cal_blocks_ = detail::BlockArena<double>(cal_stride());
 }
 
 RtsSmoother::RtsSmoother(const Mekf& filter)
@@ -136,14 +159,7 @@ void RtsSmoother::add(const MekfEpoch& epoch) {
     if (!(c->Phi_xc.bottomRows<3>().array() == 0.0).all()) {
       throw SmootherError("RtsSmoother::add: the bias rows of the epoch's Phi_xc must be zero");
     }
-    const std::size_t stride = cal_stride(), block_size = cal_block_epochs() * stride;
-    if (cal_blocks_.empty() || cal_blocks_.back().size() == block_size) {
-      cal_blocks_.emplace_back().reserve(block_size);
-    }
-    std::vector<double>& block = cal_blocks_.back();
-    const std::size_t at = block.size();
-    block.resize(at + stride);  // within the reserved capacity: the block does not move
-    double* base = block.data() + at;
+    double* base = cal_blocks_.append();
     const CalOffsets o(n);
     Eigen::Map<Eigen::VectorXd>(base + o.c, n) = c->c;
     Eigen::Map<Eigen::MatrixXd>(base + o.P_xc, 6, n) = c->P_xc;
@@ -151,12 +167,12 @@ void RtsSmoother::add(const MekfEpoch& epoch) {
     for (Eigen::Index j = 0; j < n; ++j) {
       for (Eigen::Index i = j; i < n; ++i) *tri++ = c->P_cc(i, j);
     }
-    Eigen::Map<Eigen::MatrixXd>(base + o.P_xc_pred, 6, n) = c->P_xc_pred;
     Eigen::Map<Eigen::MatrixXd>(base + o.Phi_xc, 3, n) = c->Phi_xc.topRows<3>();
   }
-  EpochRecord r;
+  const bool linked = epoch.linked && !records_.empty();
+  EpochRecord& r = *records_.append();  // written in place: no temporary copy of ~1 KB
   r.t = epoch.t;
-  r.linked = epoch.linked && !records_.empty();
+  r.linked = linked;
   r.q_I_B = epoch.q_I_B;
   r.q_pred_I_B = epoch.q_pred_I_B;
   r.bias_B = epoch.bias_B;
@@ -164,37 +180,48 @@ void RtsSmoother::add(const MekfEpoch& epoch) {
   r.P = epoch.P;
   r.P_pred = epoch.P_pred;
   r.Phi = epoch.Phi;
-  records_.push_back(r);
 }
 
 namespace {
 
-// The augmented nominal state and covariance of [δθ; δb; δc].
+// The augmented nominal state and covariance of [δθ; δb; δc], for an augmented size NN known at
+// compile time (the common layouts: smooth_calibrated()) or Eigen::Dynamic.
+template <int NN>
 struct AugNominal {
   explicit AugNominal(Eigen::Index N) : c(N - 6), P(N, N) {}
   Quaternion q = Quaternion::identity();
   Eigen::Vector3d b = Eigen::Vector3d::Zero();
   Eigen::VectorXd c;
-  Eigen::MatrixXd P;
+  Eigen::Matrix<double, NN, NN> P;
 };
 
 // The work matrices of one backward step, sized once for the whole pass: the pass allocates
-// nothing per epoch.
+// nothing per epoch (and, for a fixed NN, nothing at all: everything is on the stack).
+template <int NN>
 struct AugWork {
+  using MatN = Eigen::Matrix<double, NN, NN>;
   explicit AugWork(Eigen::Index N)
       : d(N), D(N, N), pred_P(N, N), Gx(N, 6), CxT(N, 6), Cx(6, N), CxD(6, N), P(N, N), rows(3, N), cols(N, 3),
-        ldlt(N) {}
-  Eigen::VectorXd d;
-  Eigen::MatrixXd D, pred_P, Gx, CxT, Cx, CxD, P, rows, cols;
-  Eigen::LDLT<Eigen::MatrixXd> ldlt;
+        ldlt(N), F(Eigen::MatrixXd::Zero(6, N - 6)), X(6, N - 6), Pcc(N - 6, N - 6) {}
+  Eigen::Matrix<double, NN, 1> d;
+  MatN D, pred_P;
+  Eigen::Matrix<double, NN, 6> Gx, CxT;
+  Eigen::Matrix<double, 6, NN> Cx, CxD;
+  MatN P;
+  Eigen::Matrix<double, 3, NN> rows;
+  Eigen::Matrix<double, NN, 3> cols;
+  Eigen::LDLT<MatN> ldlt;
+  Eigen::MatrixXd F, X, Pcc;  // Φ_xc (bias rows zero), the predicted P_xc, the filtered P_cc
+  Matrix6d phi_T;
 };
 
 // J P Jᵀ for J = diag(J₃, I): only the attitude rows and columns change (through w.rows, w.cols).
-void transport_attitude(const Eigen::Matrix3d& J3, Eigen::MatrixXd& P, AugWork& w) {
-  w.rows.noalias() = J3 * P.topRows<3>();
-  P.topRows<3>() = w.rows;
-  w.cols.noalias() = P.leftCols<3>() * J3.transpose();
-  P.leftCols<3>() = w.cols;
+template <int NN>
+void transport_attitude(const Eigen::Matrix3d& J3, Eigen::Matrix<double, NN, NN>& P, AugWork<NN>& w) {
+  w.rows.noalias() = J3 * P.template topRows<3>();
+  P.template topRows<3>() = w.rows;
+  w.cols.noalias() = P.template leftCols<3>() * J3.transpose();
+  P.template leftCols<3>() = w.cols;
 }
 
 // rts_step over the augmented state (the file comment of smoother.hpp): the same recursion, with
@@ -206,40 +233,41 @@ void transport_attitude(const Eigen::Matrix3d& J3, Eigen::MatrixXd& P, AugWork& 
 // Ψ's bias rows are zero (the gyro error enters through the attitude), so only its 3 attitude rows
 // Ψ_θ are used. `pred_P` is the predicted covariance, `next` the smoothed k+1 on entry and the
 // smoothed k on return.
-void aug_rts_step(const AugNominal& filtered, const Quaternion& pred_q, const Eigen::Vector3d& pred_b,
-                  const Eigen::MatrixXd& pred_P, const Matrix6d& Phi, const Eigen::Ref<const Eigen::MatrixXd>& Psi_att,
-                  AugNominal& next, AugWork& w) {
+template <int NN>
+void aug_rts_step(const AugNominal<NN>& filtered, const Quaternion& pred_q, const Eigen::Vector3d& pred_b,
+                  const Eigen::Matrix<double, NN, NN>& pred_P, const Matrix6d& Phi,
+                  const Eigen::Ref<const Eigen::MatrixXd>& Psi_att, AugNominal<NN>& next, AugWork<NN>& w) {
   const Eigen::Index N = filtered.P.rows();
   const Eigen::Index n = N - 6;
-  Eigen::VectorXd& d = w.d;
-  d.head<3>() = boxminus(next.q, pred_q);
-  d.segment<3>(3) = next.b - pred_b;
+  auto& d = w.d;
+  d.template head<3>() = boxminus(next.q, pred_q);
+  d.template segment<3>(3) = next.b - pred_b;
   d.tail(n) = next.c - filtered.c;  // the predicted c is the filtered one
-  Eigen::MatrixXd& D = w.D;  // P_next − P_pred, P_next carried to the prediction's tangent space
+  auto& D = w.D;  // P_next − P_pred, P_next carried to the prediction's tangent space
   D = next.P;
-  transport_attitude(right_jacobian_inverse(Eigen::Vector3d(d.head<3>())), D, w);
+  transport_attitude<NN>(right_jacobian_inverse(Eigen::Vector3d(d.template head<3>())), D, w);
   D -= pred_P;
   // The state columns of Φₐ P_k, and C_xᵀ = P_pred⁻¹ (Φₐ P_k)[:, x].
-  Eigen::MatrixXd& Gx = w.Gx;
-  Gx.topRows<6>().noalias() = Phi * filtered.P.topLeftCorner<6, 6>();
-  Gx.topRows<3>().noalias() += Psi_att * filtered.P.bottomLeftCorner(n, 6);
+  auto& Gx = w.Gx;
+  Gx.template topRows<6>().noalias() = Phi * filtered.P.template topLeftCorner<6, 6>();
+  Gx.template topRows<3>().noalias() += Psi_att * filtered.P.bottomLeftCorner(n, 6);
   Gx.bottomRows(n) = filtered.P.bottomLeftCorner(n, 6);
   w.ldlt.compute(pred_P);
   w.CxT = w.ldlt.solve(Gx);
-  const Eigen::MatrixXd& Cx = w.Cx;  // 6 × N
+  const auto& Cx = w.Cx;  // 6 × N
   w.Cx = w.CxT.transpose();
   const Vector6d dx = Cx * d;
   w.CxD.noalias() = Cx * D;  // 6 × N: the state rows of C ΔP
-  Eigen::MatrixXd& P = w.P;
+  auto& P = w.P;
   P = filtered.P;
-  P.topLeftCorner<6, 6>().noalias() += w.CxD * Cx.transpose();
+  P.template topLeftCorner<6, 6>().noalias() += w.CxD * Cx.transpose();
   P.topRightCorner(6, n) += w.CxD.rightCols(n);
   P.bottomLeftCorner(n, 6) += w.CxD.rightCols(n).transpose();
   P.bottomRightCorner(n, n) += D.bottomRightCorner(n, n);
   next.q = boxplus(filtered.q, Eigen::Vector3d(dx.head<3>()));
   next.b = filtered.b + dx.tail<3>();
   next.c = filtered.c + d.tail(n);
-  transport_attitude(right_jacobian(Eigen::Vector3d(dx.head<3>())), P, w);
+  transport_attitude<NN>(right_jacobian(Eigen::Vector3d(dx.head<3>())), P, w);
   next.P = 0.5 * (P + P.transpose());
 }
 
@@ -249,29 +277,30 @@ std::vector<SmoothedEpoch> RtsSmoother::smooth_calibrated() const {
   std::vector<SmoothedEpoch> out(records_.size());
   if (records_.empty()) return out;
   const Eigen::Index n = cal_n_, N = 6 + n;
+  auto run = [&]<int NN>(std::integral_constant<int, NN>) {
   const CalOffsets o(n);
-  auto load_filtered = [&](std::size_t k, AugNominal& a) {
+  auto load_filtered = [&](std::size_t k, AugNominal<NN>& a) {
     const EpochRecord& r = records_[k];
     const double* base = cal_at(k);
     a.q = r.q_I_B;
     a.b = r.bias_B;
     a.c = Eigen::Map<const Eigen::VectorXd>(base + o.c, n);
-    a.P.topLeftCorner<6, 6>() = r.P;
+    a.P.template topLeftCorner<6, 6>() = r.P;
     a.P.topRightCorner(6, n) = Eigen::Map<const Eigen::MatrixXd>(base + o.P_xc, 6, n);
     a.P.bottomLeftCorner(n, 6) = a.P.topRightCorner(6, n).transpose();
     unpack_symmetric(base + o.P_cc, a.P.bottomRightCorner(n, n));
   };
-  auto to_out = [](double t, const AugNominal& a) {
+  auto to_out = [](double t, const AugNominal<NN>& a) {
     SmoothedEpoch e;
     e.t = t;
     e.q_I_B = canonical(a.q);
     e.bias_B = a.b;
-    e.P = a.P.topLeftCorner<6, 6>();
+    e.P = a.P.template topLeftCorner<6, 6>();
     return e;
   };
   const std::size_t ne = records_.size();
-  AugNominal next(N), filtered(N);
-  AugWork w(N);
+  AugNominal<NN> next(N), filtered(N);
+  AugWork<NN> w(N);
   load_filtered(ne - 1, next);
   out[ne - 1] = to_out(records_[ne - 1].t, next);
   for (std::size_t k = ne - 1; k-- > 0;) {
@@ -280,17 +309,37 @@ std::vector<SmoothedEpoch> RtsSmoother::smooth_calibrated() const {
       load_filtered(k, next);
     } else {
       load_filtered(k, filtered);
-      // The prediction at k+1: c is constant, so its predicted mean and P_cc are the filtered ones at k.
+      // The prediction at k+1: c is constant, so its predicted mean and P_cc are the filtered ones at k,
+      // and its predicted P_xc is Φ P_xc,k + Φ_xc P_cc,k, formed here as the filter formed it
+      // (mekf.cpp, current_calibrated_covariance) instead of being stored.
       const double* base1 = cal_at(k + 1);
-      Eigen::MatrixXd& pred_P = w.pred_P;
-      pred_P.topLeftCorner<6, 6>() = r1.P_pred;
-      pred_P.topRightCorner(6, n) = Eigen::Map<const Eigen::MatrixXd>(base1 + o.P_xc_pred, 6, n);
+      const Eigen::Map<const Eigen::MatrixXd> Psi_att(base1 + o.Phi_xc, 3, n);
+      // The same expression types as there (Φ as the transpose of Φᵀ, dynamic F and P_cc), so that
+      // Eigen evaluates the same products in the same order: the result is bit-identical.
+      w.F.topRows(3) = Psi_att;
+      w.Pcc = filtered.P.bottomRightCorner(n, n);
+      w.phi_T = r1.Phi.transpose();
+      w.X.noalias() = w.phi_T.transpose() * Eigen::Map<const Eigen::MatrixXd>(cal_at(k) + o.P_xc, 6, n);
+      w.X.noalias() += w.F * w.Pcc;
+      auto& pred_P = w.pred_P;
+      pred_P.template topLeftCorner<6, 6>() = r1.P_pred;
+      pred_P.topRightCorner(6, n) = w.X;
       pred_P.bottomLeftCorner(n, 6) = pred_P.topRightCorner(6, n).transpose();
       pred_P.bottomRightCorner(n, n) = filtered.P.bottomRightCorner(n, n);
-      aug_rts_step(filtered, r1.q_pred_I_B, r1.bias_pred_B, pred_P, r1.Phi,
-                   Eigen::Map<const Eigen::MatrixXd>(base1 + o.Phi_xc, 3, n), next, w);
+      aug_rts_step<NN>(filtered, r1.q_pred_I_B, r1.bias_pred_B, pred_P, r1.Phi, Psi_att, next, w);
     }
     out[k] = to_out(records_[k].t, next);
+  }
+  };
+  // The augmented size at compile time for the common layouts (as Mekf::update_with_stars_calibrated):
+  // gyro (15), gyro and latency of one or two trackers (16, 17), gyro, alignment and latency of two
+  // trackers (20); any other size runs the same code on dynamic matrices.
+  switch (6 + cal_n_) {
+    case 15: run(std::integral_constant<int, 15>{}); break;
+    case 16: run(std::integral_constant<int, 16>{}); break;
+    case 17: run(std::integral_constant<int, 17>{}); break;
+    case 20: run(std::integral_constant<int, 20>{}); break;
+    default: run(std::integral_constant<int, Eigen::Dynamic>{}); break;
   }
   return out;
 }

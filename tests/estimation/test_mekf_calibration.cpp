@@ -17,6 +17,7 @@
 #include <Eigen/LU>
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -530,7 +531,7 @@ TEST(MekfCalibration, PlainSmootherRefusesCalibratingEpochs) {
   RtsSmoother plain(p.gyro);
   EXPECT_THROW(plain.add(epochs.front()), SmootherError);
   EXPECT_EQ(RtsSmoother::bytes_per_epoch(0), RtsSmoother::bytes_per_epoch());
-  EXPECT_EQ(RtsSmoother::bytes_per_epoch(14), RtsSmoother::bytes_per_epoch() + 8 * (16 * 14 + 14 * 15 / 2));
+  EXPECT_EQ(RtsSmoother::bytes_per_epoch(14), RtsSmoother::bytes_per_epoch() + 8 * (10 * 14 + 14 * 15 / 2));
 }
 
 TEST(MekfCalibration, PlainPathIsBitIdenticalToTheDefaultParameters) {
@@ -554,6 +555,202 @@ TEST(MekfCalibration, PlainPathIsBitIdenticalToTheDefaultParameters) {
     EXPECT_FALSE(eb[i].calibration.has_value());
   }
   EXPECT_TRUE(fb.state().c.size() == 0);
+}
+
+// ---------------------------------------------------------------------------------------------
+// The fast kernels (fixed-size matrices for the common sizes, structure of a constant c) against
+// dense references written here: the augmented RTS with full (6 + n)² matrices and an LU solve,
+// and the sequential Joseph update with the full H. Layouts with n = 14 (fixed-size path) and
+// n = 2 (latency only: the dynamic path).
+// ---------------------------------------------------------------------------------------------
+
+struct DenseAug {
+  Quaternion q = Quaternion::identity();
+  Eigen::Vector3d b = Eigen::Vector3d::Zero();
+  Eigen::VectorXd c;
+  Eigen::MatrixXd P;
+};
+
+Eigen::MatrixXd dense_covariance(const Matrix6d& P, const Eigen::MatrixXd& P_xc, const Eigen::MatrixXd& P_cc) {
+  const Eigen::Index n = P_cc.rows();
+  Eigen::MatrixXd A(6 + n, 6 + n);
+  A << P, P_xc, P_xc.transpose(), P_cc;
+  return A;
+}
+
+// The augmented RTS of docs/estimators.md with every matrix dense: C = P_k Φₐᵀ P_pred⁻¹ over all
+// 6 + n rows, the prediction's c part taken from the epoch (c_pred, P_cc_pred) as stored by the filter.
+std::vector<DenseAug> dense_augmented_rts(const std::vector<MekfEpoch>& epochs) {
+  std::vector<const MekfEpoch*> m;
+  for (const MekfEpoch& e : epochs) {
+    if (e.kind == MekfEpoch::Kind::measurement) m.push_back(&e);
+  }
+  std::vector<DenseAug> out(m.size());
+  auto filtered = [&](std::size_t k) {
+    const MekfEpochCalibration& c = *m[k]->calibration;
+    return DenseAug{m[k]->q_I_B, m[k]->bias_B, c.c, dense_covariance(m[k]->P, c.P_xc, c.P_cc)};
+  };
+  out.back() = filtered(m.size() - 1);
+  for (std::size_t k = m.size() - 1; k-- > 0;) {
+    const DenseAug f = filtered(k);
+    const MekfEpoch& e1 = *m[k + 1];
+    if (!e1.linked) {
+      out[k] = f;
+      continue;
+    }
+    const MekfEpochCalibration& c1 = *e1.calibration;
+    const Eigen::Index n = f.c.size(), N = 6 + n;
+    Eigen::MatrixXd Phi = Eigen::MatrixXd::Identity(N, N);
+    Phi.topLeftCorner<6, 6>() = e1.Phi;
+    Phi.topRightCorner(6, n) = c1.Phi_xc;
+    const Eigen::MatrixXd P_pred = dense_covariance(e1.P_pred, c1.P_xc_pred, c1.P_cc_pred);
+    const Eigen::MatrixXd C = P_pred.fullPivLu().solve(Phi * f.P).transpose();
+    const DenseAug& s1 = out[k + 1];
+    Eigen::VectorXd d(N);
+    d.head<3>() = boxminus(s1.q, e1.q_pred_I_B);
+    d.segment<3>(3) = s1.b - e1.bias_pred_B;
+    d.tail(n) = s1.c - c1.c_pred;
+    Eigen::MatrixXd Jin = Eigen::MatrixXd::Identity(N, N);
+    Jin.topLeftCorner<3, 3>() = right_jacobian_inverse(Eigen::Vector3d(d.head<3>()));
+    const Eigen::VectorXd dx = C * d;
+    Eigen::MatrixXd P = f.P + C * (Jin * s1.P * Jin.transpose() - P_pred) * C.transpose();
+    Eigen::MatrixXd J = Eigen::MatrixXd::Identity(N, N);
+    J.topLeftCorner<3, 3>() = right_jacobian(Eigen::Vector3d(dx.head<3>()));
+    P = J * P * J.transpose();
+    out[k] = DenseAug{boxplus(f.q, Eigen::Vector3d(dx.head<3>())), f.b + dx.segment<3>(3), f.c + dx.tail(n),
+                      0.5 * (P + P.transpose())};
+  }
+  return out;
+}
+
+MekfParameters latency_only_parameters() {
+  MekfParameters p = monte_carlo_parameters();
+  p.calibration.gyro = false;
+  p.calibration.alignment = false;
+  return p;
+}
+
+TEST(MekfCalibration, CalibratingSmootherMatchesADenseAugmentedRts) {
+  for (const MekfParameters& p : {monte_carlo_parameters(), latency_only_parameters()}) {
+    const CalData d = simulate_calibrated(p, 91);
+    Mekf f(p);
+    feed_all(f, d);
+    const std::vector<MekfEpoch> epochs = f.take_epochs();
+    RtsSmoother sm(f);
+    sm.add(epochs);
+    const std::vector<SmoothedEpoch> s = sm.smooth();
+    const std::vector<DenseAug> ref = dense_augmented_rts(epochs);
+    ASSERT_EQ(s.size(), ref.size());
+    ASSERT_GT(s.size(), 70u);
+    double worst_q = 0.0, worst_b = 0.0, worst_P = 0.0;
+    for (std::size_t k = 0; k < s.size(); ++k) {
+      const Eigen::Vector3d att_sigma = ref[k].P.diagonal().head<3>().cwiseSqrt();
+      // Attitude and bias against the reference, relative to their σ (the scale of the
+      // smoother's corrections), and P relative to its norm.
+      worst_q = std::max(worst_q, boxminus(s[k].q_I_B, ref[k].q).norm() / att_sigma.minCoeff());
+      worst_b = std::max(worst_b, ((s[k].bias_B - ref[k].b).array() /
+                                   ref[k].P.diagonal().segment<3>(3).cwiseSqrt().array()).abs().maxCoeff());
+      worst_P = std::max(worst_P, (s[k].P - ref[k].P.topLeftCorner<6, 6>()).norm() / ref[k].P.topLeftCorner<6, 6>().norm());
+    }
+    EXPECT_LT(worst_q, 1e-10);
+    EXPECT_LT(worst_b, 1e-10);
+    EXPECT_LT(worst_P, 1e-10);
+    // The comparison is not vacuous: smoothing changed the filtered estimates by far more.
+    double changed = 0.0;
+    for (std::size_t k = 0; k + 1 < s.size(); ++k) {
+      changed = std::max(changed, (s[k].P - epochs[k].P).norm() / epochs[k].P.norm());
+    }
+    EXPECT_GT(changed, 1e-3);
+    // A constant: its smoothed value over the last segment is the last filtered one, calibration().
+    const CalibrationEstimate c = sm.calibration();
+    // (The latency-only filter meets unmodelled gyro errors and re-initializes now and then: its
+    // segments are shorter, but most epochs are still linked.)
+    std::size_t last_segment = 0, linked = 0;
+    for (std::size_t k = 1; k < epochs.size(); ++k) {
+      if (!epochs[k].linked) last_segment = k;
+      if (epochs[k].linked) ++linked;
+    }
+    EXPECT_GT(linked, epochs.size() / 2);
+    ASSERT_LT(last_segment + 1, ref.size());
+    for (std::size_t k = last_segment; k < ref.size(); ++k) {
+      EXPECT_LT((ref[k].c - c.x).norm(), 1e-10 * c.x.norm()) << k;
+    }
+  }
+}
+
+// The calibrating star update against a dense sequential Joseph update (full H = [H_θ 0 H_c],
+// L P Lᵀ + σ² K Kᵀ with N × N products), started from each epoch's stored prediction and using
+// exactly the stars the filter accepted.
+TEST(MekfCalibration, CalibratedStarUpdateMatchesADenseJosephUpdate) {
+  for (const MekfParameters& p : {monte_carlo_parameters(), latency_only_parameters()}) {
+    const CalData d = simulate_calibrated(p, 92);
+    Mekf f(p);
+    feed_all(f, d);
+    const std::vector<MekfEpoch> epochs = f.take_epochs();
+    const CalibrationLayout& layout = f.calibration().layout;
+    const Eigen::Index n = layout.size(), N = 6 + n;
+    const Eigen::Matrix3d R_B_G = to_rotation_matrix(p.gyro.q_B_G);
+    std::size_t ie = 0, compared = 0, stars = 0;
+    double worst_q = 0.0, worst_P = 0.0, worst_c = 0.0, worst_y = 0.0;
+    for (const MekfEpoch& e : epochs) {
+      while (ie < d.exposures.size() && d.exposures[ie].t < e.t) ++ie;
+      if (e.kind != MekfEpoch::Kind::measurement || !e.linked || e.reinitialized) continue;
+      ASSERT_LT(ie, d.exposures.size());
+      const StarExposure& ex = d.exposures[ie];
+      ASSERT_EQ(ex.t, e.t);
+      const MekfEpochCalibration& ec = *e.calibration;
+      // The latency model's rate: the gyro sample covering the exposure, corrected with the
+      // prediction's k̂ and b̂.
+      const auto g = std::find_if(d.gyro.begin(), d.gyro.end(), [&](const GyroSample& s) { return s.t >= e.t; });
+      ASSERT_NE(g, d.gyro.end());
+      Eigen::Matrix3d rate = R_B_G;
+      if (const auto o = layout.gyro()) {
+        rate = R_B_G * (Eigen::Matrix3d::Identity() + gyro_error_matrix(ec.c_pred.segment<9>(*o))).inverse();
+      }
+      const Eigen::Vector3d omega_B = rate * g->omega_G - e.bias_pred_B;
+      Quaternion q = e.q_pred_I_B;
+      Eigen::Vector3d b = e.bias_pred_B;
+      Eigen::VectorXd c = ec.c_pred;
+      Eigen::MatrixXd P = dense_covariance(e.P_pred, ec.P_xc_pred, ec.P_cc_pred);
+      for (const MeasurementRecord& r : e.records) {
+        if (r.verdict != Verdict::accepted) continue;
+        StarObservation obs = ex.stars[r.index];
+        if (!(obs.sigma > 0.0)) obs.sigma = p.trackers[ex.tracker].sigma;
+        const auto off_S = layout.alignment(ex.tracker);
+        const auto off_L = layout.latency(ex.tracker);
+        const CalibratedStarResidual res = calibrated_star_residual(
+            q, p.trackers[ex.tracker].q_B_S, off_S ? Eigen::Vector3d(c.segment<3>(*off_S)) : Eigen::Vector3d::Zero(),
+            off_L ? c[*off_L] : 0.0, omega_B, obs);
+        worst_y = std::max(worst_y, (res.y - r.residual.head<2>()).norm() / obs.sigma);
+        Eigen::MatrixXd H = Eigen::MatrixXd::Zero(2, N);
+        H.leftCols<3>() = res.H_theta;
+        if (off_S) H.middleCols<3>(6 + *off_S) = res.H_S;
+        if (off_L) H.col(6 + *off_L) = res.H_L;
+        const double var = obs.sigma * obs.sigma;
+        const Eigen::MatrixXd S = H * P * H.transpose() + var * Eigen::MatrixXd::Identity(2, 2);
+        const Eigen::MatrixXd K = P * H.transpose() * S.inverse();
+        const Eigen::MatrixXd L = Eigen::MatrixXd::Identity(N, N) - K * H;
+        P = L * P * L.transpose() + var * K * K.transpose();
+        P = 0.5 * (P + P.transpose()).eval();
+        const Eigen::VectorXd dx = K * res.y;
+        q = boxplus(q, Eigen::Vector3d(dx.head<3>()));
+        b += dx.segment<3>(3);
+        c += dx.tail(n);
+        ++stars;
+      }
+      const Eigen::MatrixXd Pf = dense_covariance(e.P, ec.P_xc, ec.P_cc);
+      worst_q = std::max(worst_q, boxminus(e.q_I_B, q).norm() / std::sqrt(e.P.diagonal().head<3>().minCoeff()));
+      worst_c = std::max(worst_c, ((ec.c - c).array() / Pf.diagonal().tail(n).cwiseSqrt().array()).abs().maxCoeff());
+      worst_P = std::max(worst_P, (Pf - P).norm() / Pf.norm());
+      ++compared;
+    }
+    EXPECT_GT(compared, 60u);
+    EXPECT_GT(stars, compared);
+    EXPECT_LT(worst_y, 1e-10);
+    EXPECT_LT(worst_q, 1e-10);
+    EXPECT_LT(worst_c, 1e-10);
+    EXPECT_LT(worst_P, 1e-10);
+  }
 }
 
 }  // namespace

@@ -339,7 +339,7 @@ TEST(RtsSmoother, ReinitializationStartsANewSegment) {
     if (r.filtered[k].reinitialized) reinit = k;
   }
   ASSERT_GT(reinit, 2u);
-  EXPECT_FALSE(r.smoother.records()[reinit].linked);
+  EXPECT_FALSE(r.smoother.record(reinit).linked);
   // The epoch before the re-initialization ends a segment: smoothed = filtered there.
   EXPECT_EQ(r.smoothed[reinit - 1].P, r.filtered[reinit - 1].P);
   // Inside each segment the smoother still smooths, and stays consistent with the truth.

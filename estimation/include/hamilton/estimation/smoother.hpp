@@ -39,11 +39,15 @@
 // last filtered one with the final filtered P_cc (calibration()). SmoothedEpoch::P is the 6×6
 // marginal of [δθ; δb], calibration uncertainty included.
 // Memory when calibrating (n = layout size): bytes_per_epoch(n) = bytes_per_epoch() +
-// 8 (16 n + n(n+1)/2) per epoch (ĉ, P_xc, the lower triangle of P_cc, the predicted P_xc and the
-// attitude rows of Φ_xc, whose bias rows are zero), e.g. 3,624 bytes for n = 14 (gyro, alignment
-// and latency of two trackers), in fixed-size blocks that are never copied as the store grows;
-// nothing more when not calibrating. Time: one (6 + n)-sized LDLT solve per epoch instead of a
-// 6×6 one.
+// 8 (10 n + n(n+1)/2) per epoch (ĉ, P_xc, the lower triangle of P_cc and the attitude rows of
+// Φ_xc, whose bias rows are zero; the predicted P_xc = Φ P_xc + Φ_xc P_cc of the next epoch is
+// formed again in the backward pass, with the filter's own arithmetic), e.g. 2,952 bytes for
+// n = 14 (gyro, alignment and latency of two trackers); nothing more when not calibrating. Time:
+// one (6 + n)-sized LDLT solve per epoch instead of a 6×6 one, on fixed-size matrices for the
+// common sizes n = 9, 10, 11, 14.
+// Storage: the records (and the calibration part) go into blocks of 2 MiB that never move
+// (detail::BlockArena): growing the store copies nothing, and on Linux the blocks are marked for
+// transparent huge pages, so a day of epochs is faulted in ~100 pages instead of ~60,000.
 // smooth_at() when calibrating: the rates are corrected with the smoothed k̂ (R_B_G A(k̂)⁻¹ ω̃_c − b̂)
 // and the recursion inside an interval is the 6-state one started from the filtered epoch: the
 // calibration enters the sample estimates through their end epochs' smoothed values (an
@@ -67,12 +71,81 @@
 #include <algorithm>
 #include <cstddef>
 #include <functional>
+#include <memory>
+#include <new>
 #include <span>
 #include <stdexcept>
+#include <type_traits>
 #include <utility>
 #include <vector>
 
 namespace hamilton {
+
+namespace detail {
+
+/// Raw blocks of kSmootherBlockBytes bytes for BlockArena (smoother.cpp): aligned to their size
+/// and, on Linux, marked for transparent huge pages, so that a day of records faults in ~100
+/// pages instead of ~60,000. Released with release_smoother_block().
+inline constexpr std::size_t kSmootherBlockBytes = std::size_t{1} << 21;
+void* allocate_smoother_block();
+void release_smoother_block(void* p) noexcept;
+
+/// Append-only storage of items of `stride` consecutive T each, in blocks of kSmootherBlockBytes
+/// that never move: growing copies nothing (a std::vector doubling would copy everything stored so
+/// far and fault in the new buffer each time). T must be trivially destructible. Copies are deep.
+template <class T>
+class BlockArena {
+  static_assert(std::is_trivially_destructible_v<T>);
+
+ public:
+  explicit BlockArena(std::size_t stride = 1)
+      : stride_(stride), per_block_(std::max<std::size_t>(1, detail::kSmootherBlockBytes / (sizeof(T) * stride))) {
+    if (sizeof(T) * stride > detail::kSmootherBlockBytes) throw std::length_error("BlockArena: item too large");
+  }
+  BlockArena(const BlockArena& o) : stride_(o.stride_), per_block_(o.per_block_) { copy_from(o); }
+  BlockArena& operator=(const BlockArena& o) {
+    if (this != &o) {
+      BlockArena c(o);
+      *this = std::move(c);
+    }
+    return *this;
+  }
+  BlockArena(BlockArena&&) noexcept = default;
+  BlockArena& operator=(BlockArena&&) noexcept = default;
+  ~BlockArena() = default;
+
+  std::size_t size() const { return size_; }
+  bool empty() const { return size_ == 0; }
+  /// The first of the `stride` elements of item k (k < size()).
+  const T* item(std::size_t k) const { return block_ptr(k / per_block_) + (k % per_block_) * stride_; }
+  const T& operator[](std::size_t k) const { return *item(k); }
+  const T& back() const { return *item(size_ - 1); }
+  /// Storage for one more item: `stride` default-initialized elements.
+  T* append() {
+    if (size_ % per_block_ == 0) blocks_.emplace_back(detail::allocate_smoother_block());
+    T* p = block_ptr(size_ / per_block_) + (size_ % per_block_) * stride_;
+    ++size_;
+    return std::uninitialized_default_construct_n(p, stride_), p;
+  }
+  void push_back(const T& v) { *append() = v; }
+  /// Bytes reserved (whole blocks).
+  std::size_t capacity_bytes() const {
+    return blocks_.size() * detail::kSmootherBlockBytes + blocks_.capacity() * sizeof(blocks_[0]);
+  }
+
+ private:
+  struct Release {
+    void operator()(void* p) const noexcept { detail::release_smoother_block(p); }
+  };
+  T* block_ptr(std::size_t b) const { return std::launder(static_cast<T*>(blocks_[b].get())); }
+  void copy_from(const BlockArena& o) {
+    for (std::size_t k = 0; k < o.size_; ++k) std::uninitialized_copy_n(o.item(k), stride_, append());
+  }
+  std::size_t stride_, per_block_, size_ = 0;
+  std::vector<std::unique_ptr<void, Release>> blocks_;
+};
+
+}  // namespace detail
 
 /// Thrown for epochs given out of time order, or non-measurement input where one is required.
 class SmootherError : public std::invalid_argument {
@@ -124,17 +197,16 @@ class RtsSmoother {
   }
 
   std::size_t size() const { return records_.size(); }
-  const std::vector<EpochRecord>& records() const { return records_; }
+  /// The stored epoch k (k < size()), in time order.
+  const EpochRecord& record(std::size_t k) const { return records_[k]; }
   static constexpr std::size_t bytes_per_epoch() { return sizeof(EpochRecord); }
   /// Bytes per stored epoch of a smoother with a calibration vector of n elements (see the file
-  /// comment): bytes_per_epoch() + 8 (16 n + n(n+1)/2); bytes_per_epoch() for n = 0.
+  /// comment): bytes_per_epoch() + 8 (10 n + n(n+1)/2); bytes_per_epoch() for n = 0.
   static constexpr std::size_t bytes_per_epoch(std::size_t n) {
-    return sizeof(EpochRecord) + sizeof(double) * (16 * n + n * (n + 1) / 2);
+    return sizeof(EpochRecord) + sizeof(double) * (10 * n + n * (n + 1) / 2);
   }
   std::size_t memory_bytes() const {
-    std::size_t bytes = records_.capacity() * sizeof(EpochRecord) + cal_blocks_.capacity() * sizeof(cal_blocks_[0]);
-    for (const std::vector<double>& b : cal_blocks_) bytes += b.capacity() * sizeof(double);
-    return bytes;
+    return records_.capacity_bytes() + cal_blocks_.capacity_bytes();
   }
   /// Whether the smoother runs on the augmented state (a non-empty calibration layout).
   bool calibrating() const { return cal_n_ > 0; }
@@ -174,27 +246,17 @@ class RtsSmoother {
   std::vector<SmoothedEpoch> smooth_calibrated() const;
 
   GyroModel gyro_;
-  std::vector<EpochRecord> records_;
+  detail::BlockArena<EpochRecord> records_;
   // Calibration (cal_n_ > 0 only): per epoch, cal_stride() doubles, what the backward pass reads:
-  // [ĉ (n) | P_xc (6n) | P_cc's lower triangle by columns (n(n+1)/2) | P_xc,pred (6n) |
-  //  Φ_xc's attitude rows (3n)], column-major matrices, in
-  // fixed-size blocks of cal_block_epochs() epochs (about 1 MiB each, reserved whole when
-  // started, so a block never reallocates). A block, once allocated, never moves: growing the store copies nothing and touches each page once, where one vector
-  // doubling would copy everything stored so far (~200 MB for a day at n = 10) and fault in the
-  // new buffer each time.
+  // [ĉ (n) | P_xc (6n) | P_cc's lower triangle by columns (n(n+1)/2) | Φ_xc's attitude rows (3n)],
+  // column-major matrices, in the same kind of blocks as the records. The predicted P_xc is not
+  // stored: the backward pass forms it from the previous epoch's P_xc and P_cc (smoother.cpp).
   CalibrationLayout cal_layout_;
   Eigen::VectorXd cal_prior_sigma_;
   Eigen::Index cal_n_ = 0;
-  std::vector<std::vector<double>> cal_blocks_;
-  std::size_t cal_stride() const { return static_cast<std::size_t>(16 * cal_n_ + cal_n_ * (cal_n_ + 1) / 2); }
-  std::size_t cal_block_epochs() const {
-    const std::size_t stride = cal_stride();
-    return stride == 0 ? 1 : std::max<std::size_t>(1, (std::size_t{1} << 17) / stride);
-  }
-  const double* cal_at(std::size_t k) const {
-    const std::size_t per = cal_block_epochs();
-    return cal_blocks_[k / per].data() + (k % per) * cal_stride();
-  }
+  detail::BlockArena<double> cal_blocks_;
+  std::size_t cal_stride() const { return static_cast<std::size_t>(10 * cal_n_ + cal_n_ * (cal_n_ + 1) / 2); }
+  const double* cal_at(std::size_t k) const { return cal_blocks_.item(k); }
 };
 
 }  // namespace hamilton
