@@ -23,5 +23,8 @@ endif()
 add_executable(bench_batch batch_bench.cpp)
 target_include_directories(bench_batch PRIVATE ${PROJECT_SOURCE_DIR}/tests)
 target_link_libraries(bench_batch PRIVATE hamilton_batch benchmark::benchmark hamilton_warnings)
+# Bytes per second of the sensor CSV readers against page-cache read() and a bare fast_float loop.
+add_executable(bench_io io_bench.cpp)
+target_link_libraries(bench_io PRIVATE hamilton::io FastFloat::fast_float benchmark::benchmark hamilton_warnings)
 add_executable(bench_mekf mekf_bench.cpp)
 target_link_libraries(bench_mekf PRIVATE hamilton::estimation benchmark::benchmark hamilton_warnings)

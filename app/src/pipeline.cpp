@@ -4,6 +4,7 @@
 
 #include <hamilton/io/aem.hpp>
 #include <hamilton/io/atomic_file.hpp>
+#include <hamilton/io/prefetch.hpp>
 #include <hamilton/core/input_error.hpp>
 #include <hamilton/estimation/smoother.hpp>
 
@@ -587,6 +588,9 @@ FilterInputs::AttitudeSource merged(FilterInputs::AttitudeSource a, FilterInputs
 }
 
 // The dataset's files, with `extra_attitudes` (time order; from --tracker-aem) beside its own.
+// The star and tracker-attitude files are read ahead on threads of their own (io::Prefetched: the
+// same items, end and errors at the same point) while the caller reads the gyro, so the files are
+// parsed in parallel.
 FilterInputs inputs_from_files(const std::filesystem::path& dir, const io::DatasetInfo& info,
                                const std::vector<TrackerAttitude>& extra_attitudes) {
   FilterInputs in;
@@ -596,7 +600,7 @@ FilterInputs inputs_from_files(const std::filesystem::path& dir, const io::Datas
   };
   if (info.stars_file) {
     in.open_exposures = [path = dir / *info.stars_file, &info]() -> FilterInputs::ExposureSource {
-      auto reader = std::make_shared<io::StarReader>(path, info.trackers);
+      auto reader = std::make_shared<io::PrefetchedStarReader>(std::make_unique<io::StarReader>(path, info.trackers));
       return [reader](StarExposure& e) { return reader->next(e); };
     };
   } else {
@@ -606,7 +610,8 @@ FilterInputs inputs_from_files(const std::filesystem::path& dir, const io::Datas
                                                                            : std::filesystem::path()]() {
     FilterInputs::AttitudeSource own = [](TrackerAttitude&) { return false; };
     if (!path.empty()) {
-      auto reader = std::make_shared<io::TrackerAttitudeReader>(path, info.trackers);
+      auto reader = std::make_shared<io::PrefetchedTrackerAttitudeReader>(
+          std::make_unique<io::TrackerAttitudeReader>(path, info.trackers));
       own = [reader](TrackerAttitude& a) { return reader->next(a); };
     }
     if (extra_attitudes.empty()) return own;

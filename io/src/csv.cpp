@@ -8,12 +8,14 @@
 
 #include <algorithm>
 #include <cerrno>
+#include <fcntl.h>
+#include <unistd.h>
 #include <cmath>
 #include <cstring>
-#include <fstream>
 #include <istream>
 #include <iterator>
 #include <system_error>
+#include <utility>
 
 namespace hamilton::io::csv {
 
@@ -72,68 +74,108 @@ bool contains(const std::vector<std::string>& names, std::string_view name) {
 
 }  // namespace
 
+Reader::OwnedFile& Reader::OwnedFile::operator=(OwnedFile&& o) noexcept {
+  if (this != &o) {
+    if (fd_ >= 0) ::close(fd_);
+    fd_ = std::exchange(o.fd_, -1);
+  }
+  return *this;
+}
+
+Reader::OwnedFile::~OwnedFile() {
+  if (fd_ >= 0) ::close(fd_);
+}
+
 Reader::Reader(std::istream& in, std::string file_name) : in_(&in), file_name_(std::move(file_name)) {}
 
 Reader Reader::open(const std::filesystem::path& file) {
-  // stat before open: an ifstream opens a directory without complaint on Linux and then reads
-  // nothing, and opening a FIFO blocks until a writer appears.
+  // stat before open: opening a FIFO blocks until a writer appears, and a directory would open and
+  // then fail on the first read.
   check_regular_input(file);
-  auto stream = std::make_unique<std::ifstream>(file, std::ios::binary);
-  if (!stream->is_open()) {
+  const int fd = ::open(file.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) {
     const int err = errno;
     std::string why = "cannot open file";
-    if (err != 0) why += std::string(": ") + std::strerror(err);
+    if (err != 0) why.append(": ").append(std::strerror(err));
     throw InputError(file.string(), 0, why);
   }
-  Reader r(*stream, file.string());
-  r.owned_ = std::move(stream);
-  return r;
+  OwnedFile owned(fd);
+  // A hint only: the kernel may read further ahead of a file read from start to end.
+  (void)::posix_fadvise(fd, 0, 0, POSIX_FADV_SEQUENTIAL);
+  return Reader(std::move(owned), file.string());
 }
+
+Reader::Reader(OwnedFile file, std::string file_name) : file_(std::move(file)), file_name_(std::move(file_name)) {}
 
 Reader::Reader(Reader&&) noexcept = default;
 Reader& Reader::operator=(Reader&&) noexcept = default;
 Reader::~Reader() = default;
 
-bool Reader::read_line() {
-  line_text_.clear();
-  std::streambuf* sb = in_->rdbuf();
-  if (sb == nullptr) return false;
-  if (block_.size() != kReadBlock) block_.resize(kReadBlock);
-  bool any = false;
-  for (;;) {
-    if (block_pos_ == block_end_) {
-      block_pos_ = 0;
-      block_end_ = static_cast<std::size_t>(std::max<std::streamsize>(sb->sgetn(block_.data(), kReadBlock), 0));
-      if (block_end_ == 0) {
-        if (!any) return false;
-        ++line_;
-        // A '\r' before the end: the file uses CR alone as its line break, and there is no '\n'.
-        const std::size_t cr = line_text_.find('\r');
-        if (cr != std::string::npos && cr + 1 < line_text_.size()) fail(kBareCrMessage);
-        fail("truncated last line (no line break at the end of the file)");
-      }
-    }
-    any = true;
-    const char* begin = block_.data() + block_pos_;
-    const std::size_t available = block_end_ - block_pos_;
-    const void* nl = std::memchr(begin, '\n', available);
-    const std::size_t take = nl ? static_cast<std::size_t>(static_cast<const char*>(nl) - begin) : available;
-    if (line_text_.size() + take > kMaxLineLength) {
-      ++line_;
-      // Old Mac files end lines with CR alone: to a reader that splits at '\n' they are one long line.
-      if (line_text_.find('\r') != std::string::npos || std::memchr(begin, '\r', take) != nullptr) fail(kBareCrMessage);
-      fail(fmt::format("line longer than {} bytes", kMaxLineLength));
-    }
-    line_text_.append(begin, take);
-    block_pos_ += take;
-    if (nl) {
-      ++block_pos_;  // the '\n'
+std::size_t Reader::read_block(std::size_t at) {
+  char* const dst = buf_.get() + at;
+  if (in_ != nullptr) {
+    std::streambuf* sb = in_->rdbuf();
+    if (sb == nullptr) return 0;
+    return static_cast<std::size_t>(std::max<std::streamsize>(sb->sgetn(dst, kReadBlock), 0));
+  }
+  // As a filebuf's sgetn: whole blocks until the end of the file, so the blocks (and with them
+  // which bytes the long-line check below looks at) are the same as for a stream. A read error
+  // ends the input, as it does for a stream.
+  std::size_t got = 0;
+  while (got < kReadBlock) {
+    const ssize_t n = ::read(file_.get(), dst + got, kReadBlock - got);
+    if (n > 0) {
+      got += static_cast<std::size_t>(n);
+    } else if (n < 0 && errno == EINTR) {
+      continue;
+    } else {
       break;
     }
   }
+  return got;
+}
+
+bool Reader::read_line() {
+  if (!buf_) buf_ = std::make_unique<char[]>(kMaxLineLength + kReadBlock);
+  char* const buf = buf_.get();
+  std::size_t start = pos_;  // the line's first byte
+  for (;;) {
+    if (pos_ == end_) {
+      // The line so far (at most kMaxLineLength bytes, checked below) moves to the front, and the
+      // next block follows it, so that a line is always contiguous.
+      const std::size_t carry = end_ - start;
+      if (carry > 0 && start > 0) std::memmove(buf, buf + start, carry);
+      start = 0;
+      pos_ = end_ = carry;
+      end_ += read_block(carry);
+      if (end_ == carry) {
+        if (carry == 0) return false;
+        ++line_;
+        // A '\r' before the end: the file uses CR alone as its line break, and there is no '\n'.
+        const void* cr = std::memchr(buf, '\r', carry);
+        if (cr != nullptr && static_cast<const char*>(cr) + 1 < buf + carry) fail(kBareCrMessage);
+        fail("truncated last line (no line break at the end of the file)");
+      }
+    }
+    const char* begin = buf + pos_;
+    const std::size_t available = end_ - pos_;
+    const void* nl = std::memchr(begin, '\n', available);
+    const std::size_t take = nl ? static_cast<std::size_t>(static_cast<const char*>(nl) - begin) : available;
+    if (pos_ - start + take > kMaxLineLength) {
+      ++line_;
+      // Old Mac files end lines with CR alone: to a reader that splits at '\n' they are one long line.
+      if (std::memchr(buf + start, '\r', pos_ - start + take) != nullptr) fail(kBareCrMessage);
+      fail(fmt::format("line longer than {} bytes", kMaxLineLength));
+    }
+    pos_ += take;
+    if (nl) break;
+  }
+  line_begin_ = start;
+  line_end_ = pos_;
+  ++pos_;  // the '\n'
   ++line_;
   // "\r\n" line ends are tolerated: files edited on Windows are common and unambiguous.
-  if (!line_text_.empty() && line_text_.back() == '\r') line_text_.pop_back();
+  if (line_end_ > line_begin_ && buf[line_end_ - 1] == '\r') --line_end_;
   return true;
 }
 
@@ -145,18 +187,19 @@ void Reader::read_header(const HeaderSpec& spec) {
     line_ = 1;
     fail("empty file (" + expected + ")");
   }
-  if (line_text_.size() >= 3 && line_text_.compare(0, 3, "\xEF\xBB\xBF") == 0) {
+  const std::string_view header = line_text();
+  if (header.size() >= 3 && header.compare(0, 3, "\xEF\xBB\xBF") == 0) {
     fail("the file starts with a UTF-8 byte-order mark; remove it (" + expected + ")");
   }
-  if (line_text_.empty()) fail("empty header line (" + expected + ")");
+  if (header.empty()) fail("empty header line (" + expected + ")");
 
   columns_.clear();
   std::size_t begin = 0;
   for (;;) {
-    const std::size_t comma = line_text_.find(',', begin);
-    const std::size_t end = comma == std::string::npos ? line_text_.size() : comma;
-    columns_.emplace_back(line_text_, begin, end - begin);
-    if (comma == std::string::npos) break;
+    const std::size_t comma = header.find(',', begin);
+    const std::size_t end = comma == std::string_view::npos ? header.size() : comma;
+    columns_.emplace_back(header.substr(begin, end - begin));
+    if (comma == std::string_view::npos) break;
     begin = comma + 1;
   }
 
@@ -209,36 +252,101 @@ std::optional<std::size_t> Reader::column(std::string_view name) const {
 bool Reader::next() {
   if (!header_read_) throw std::logic_error("csv::Reader::next called before read_header");
   if (!read_line()) return false;
-  if (line_text_.empty()) fail(fmt::format("blank line (expected {} fields)", columns_.size()));
+  split();
+  return true;
+}
+
+void Reader::split() {
+  const std::string_view text = line_text();
+  if (text.empty()) fail(fmt::format("blank line (expected {} fields)", columns_.size()));
 
   field_begin_.clear();
   field_begin_.push_back(0);
   std::size_t pos = 0;
-  while ((pos = line_text_.find(',', pos)) != std::string::npos) {
+  while ((pos = text.find(',', pos)) != std::string_view::npos) {
     ++pos;
     field_begin_.push_back(pos);
     // Stop counting early: a line can hold up to kMaxLineLength commas.
     if (field_begin_.size() > columns_.size()) break;
   }
   if (field_begin_.size() != columns_.size()) {
-    const std::size_t found =
-        field_begin_.size() > columns_.size()
-            ? static_cast<std::size_t>(std::count(line_text_.begin(), line_text_.end(), ',')) + 1
-            : field_begin_.size();
+    const std::size_t found = field_begin_.size() > columns_.size()
+                                  ? static_cast<std::size_t>(std::count(text.begin(), text.end(), ',')) + 1
+                                  : field_begin_.size();
     fail(fmt::format("wrong column count: expected {} fields ({}), found {}", columns_.size(), join(columns_),
                      found));
   }
-  field_begin_.push_back(line_text_.size() + 1);  // as if a ',' followed the last field
+  field_begin_.push_back(text.size() + 1);  // as if a ',' followed the last field
   for (std::size_t i = 0; i < columns_.size(); ++i) {
     if (!may_be_empty_[i] && field_begin_[i + 1] - field_begin_[i] == 1) fail(i, "empty field");
   }
+}
+
+bool Reader::next_parsed(std::span<const FieldKind> kinds, double* numbers, std::string_view* texts) {
+  // Nothing is consumed until the whole record has been accepted: on any doubt the caller's next()
+  // reads the same bytes again the general way. What is accepted here is a subset of what next()
+  // with number() / text() accepts, field for field:
+  //  * a number: fast_float's longest number at the field's start, finite, followed by ',' (or the
+  //    line end for the last field). Fields cannot contain ',', so that number is the whole field,
+  //    and fast_float reads a number the same whatever follows it: parse_number gives this value.
+  //  * a text: bytes up to ',' or the line end without '"', ',' or a control character, not
+  //    starting or ending with a space, non-empty unless the column may be empty.
+  //  * the line: "\n" or "\r\n" inside the read block, at most kMaxLineLength bytes before the
+  //    "\n", so read_line would find the same line without an error.
+  if (pos_ == end_ || kinds.size() != columns_.size() || kinds.empty()) return false;
+  const char* const buf = buf_.get();
+  const char* const first = buf + pos_;
+  const char* const last = buf + end_;
+  const char* p = first;
+  const std::size_t n = kinds.size();
+  for (std::size_t i = 0; i < n; ++i) {
+    if (kinds[i] == FieldKind::number) {
+      double v;
+      const auto r = fast_float::from_chars(p, last, v, fast_float::chars_format::general);
+      if (r.ec != std::errc() || r.ptr == last || !std::isfinite(v)) return false;
+      numbers[i] = v;
+      p = r.ptr;
+    } else {
+      const char* q = p;
+      while (q != last) {
+        const auto c = static_cast<unsigned char>(*q);
+        if (c == ',' || c == '\n') break;
+        if (c == '\r' && q + 1 != last && q[1] == '\n' && i + 1 == n) break;
+        if (c < 0x20 || c == '"' || c == 0x7F) return false;
+        ++q;
+      }
+      if (q == last) return false;
+      if (q == p) {
+        if (!may_be_empty_[i]) return false;
+      } else if (*p == ' ' || q[-1] == ' ') {
+        return false;
+      }
+      texts[i] = std::string_view(p, static_cast<std::size_t>(q - p));
+      p = q;
+    }
+    // p is at the field's end, before the end of the block.
+    if (i + 1 < n) {
+      if (*p != ',') return false;
+      ++p;
+    }
+  }
+  const char* text_end = p;
+  if (*p == '\r') {
+    ++p;
+    if (p == last) return false;
+  }
+  if (*p != '\n' || static_cast<std::size_t>(p - first) > kMaxLineLength) return false;
+  line_begin_ = pos_;
+  line_end_ = static_cast<std::size_t>(text_end - buf);
+  pos_ = static_cast<std::size_t>(p - buf) + 1;
+  ++line_;
   return true;
 }
 
 std::string_view Reader::field(std::size_t i) const {
   const std::size_t b = field_begin_[i];
   const std::size_t e = field_begin_[i + 1] - 1;
-  return std::string_view(line_text_).substr(b, e - b);
+  return line_text().substr(b, e - b);
 }
 
 double Reader::number(std::size_t i) const {

@@ -10,6 +10,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <initializer_list>
 #include <iterator>
 #include <map>
 #include <stdexcept>
@@ -34,6 +35,37 @@ Eigen::Vector3d read_unit_vector(const csv::Reader& r, std::size_t i, const char
                        kUnitVectorTolerance));
   }
   return v;
+}
+
+// The fast paths' acceptance of a unit vector or quaternion from its squared norm s: inside this
+// margin the norm is within 7.6e-7 of 1 (plus rounding of order 1e-15), so the exact checks of
+// read_unit_vector / read_quaternion (zero vector, |stableNorm − 1| ≤ 1e-6) certainly pass; any
+// other value goes to those checks.
+constexpr double kSureSquaredNormMargin = 1.5e-6;
+static_assert(kUnitVectorTolerance == 1e-6 && kQuaternionNormTolerance == 1e-6,
+              "kSureSquaredNormMargin assumes a tolerance of 1e-6");
+
+bool surely_unit(double x, double y, double z) { return std::abs(x * x + y * y + z * z - 1.0) <= kSureSquaredNormMargin; }
+
+// The index of tracker `id` when it is known: first the tracker of the previous row (`last`, a
+// stream has one or a few trackers in turn), then the map.
+bool find_tracker(std::string_view id, const std::vector<std::string>& ids,
+                  const std::map<std::string, std::size_t, std::less<>>& index, std::size_t& last) {
+  if (last < ids.size() && ids[last] == id) return true;
+  const auto it = index.find(id);
+  if (it == index.end()) return false;
+  last = it->second;
+  return true;
+}
+
+// The kinds of the columns of `r` for next_parsed(): text for the columns named in `texts`.
+std::vector<csv::Reader::FieldKind> field_kinds(const csv::Reader& r, std::initializer_list<std::string_view> texts) {
+  std::vector<csv::Reader::FieldKind> kinds;
+  for (const std::string& c : r.columns()) {
+    const bool text = std::find(texts.begin(), texts.end(), c) != texts.end();
+    kinds.push_back(text ? csv::Reader::FieldKind::text : csv::Reader::FieldKind::number);
+  }
+  return kinds;
 }
 
 // ---- writer checks -----------------------------------------------------------------------------
@@ -91,9 +123,39 @@ GyroReader::GyroReader(std::istream& in, std::string file_name) : csv_(in, std::
 void GyroReader::init() { csv_.read_header({.required = {"t", "wx", "wy", "wz"}}); }
 
 bool GyroReader::next(GyroSample& out) {
-  const std::optional<double> t = next_increasing_t(csv_, rows_, last_t_, last_line_, /*rows_required=*/true);
-  if (!t) return false;
-  out.t = *t;
+  static constexpr csv::Reader::FieldKind kKinds[4] = {csv::Reader::FieldKind::number, csv::Reader::FieldKind::number,
+                                                       csv::Reader::FieldKind::number, csv::Reader::FieldKind::number};
+  double v[4];
+  if (csv_.next_parsed(kKinds, v, nullptr)) {
+    // take_row's checks, without their messages.
+    if ((rows_ == 0 || v[0] > last_t_) && std::abs(v[1]) <= kMaxGyroRate && std::abs(v[2]) <= kMaxGyroRate &&
+        std::abs(v[3]) <= kMaxGyroRate) {
+      out.t = v[0];
+      out.omega_G = Eigen::Vector3d(v[1], v[2], v[3]);
+      last_t_ = v[0];
+      last_line_ = csv_.line();
+      ++rows_;
+      return true;
+    }
+    csv_.split();
+  } else if (!csv_.next()) {
+    if (rows_ == 0) no_data_rows(csv_);
+    return false;
+  }
+  take_row(out);
+  return true;
+}
+
+void GyroReader::take_row(GyroSample& out) {
+  // t strictly increasing (detail::next_increasing_t's rule and messages).
+  const double t = csv_.number(0);
+  if (rows_ > 0) {
+    if (t == last_t_) csv_.fail(0, fmt::format("duplicate time t = {} (also on line {})", t, last_line_));
+    if (t < last_t_) {
+      csv_.fail(0, fmt::format("time not increasing: t = {} after t = {} on line {}", t, last_t_, last_line_));
+    }
+  }
+  out.t = t;
   for (std::size_t c = 1; c <= 3; ++c) {
     const double w = csv_.number(c);
     if (!(std::abs(w) <= kMaxGyroRate)) {
@@ -102,10 +164,9 @@ bool GyroReader::next(GyroSample& out) {
     }
     out.omega_G[static_cast<Eigen::Index>(c - 1)] = w;
   }
-  last_t_ = *t;
+  last_t_ = t;
   last_line_ = csv_.line();
   ++rows_;
-  return true;
 }
 
 GyroWriter::GyroWriter(const std::filesystem::path& file) : file_(file) {
@@ -152,6 +213,7 @@ StarReader::StarReader(std::istream& in, std::string file_name, std::span<const 
 void StarReader::init(std::span<const StarTracker> trackers) {
   for (std::size_t i = 0; i < trackers.size(); ++i) {
     tracker_index_.emplace(trackers[i].id, i);
+    tracker_ids_.push_back(trackers[i].id);
     tracker_sigma_.push_back(trackers[i].sigma);
   }
   csv_.read_header({.required = {"t", "tracker", "bx", "by", "bz", "rx", "ry", "rz"},
@@ -159,6 +221,49 @@ void StarReader::init(std::span<const StarTracker> trackers) {
                     .may_be_empty = {"star_id"}});
   sigma_col_ = csv_.column("sigma");
   star_id_col_ = csv_.column("star_id");
+  kinds_ = field_kinds(csv_, {"tracker", "star_id"});
+  numbers_.assign(kinds_.size(), 0.0);
+  texts_.assign(kinds_.size(), std::string_view());
+}
+
+bool StarReader::read_row() {
+  if (csv_.next_parsed(kinds_, numbers_.data(), texts_.data())) {
+    if (take_parsed_row()) return true;
+    csv_.split();
+  } else if (!csv_.next()) {
+    return false;
+  }
+  parse_row();
+  return true;
+}
+
+bool StarReader::take_parsed_row() {
+  // parse_row's checks, without their messages.
+  const double t = numbers_[0];
+  if (rows_ > 0 && t < pending_t_) return false;
+  std::size_t tracker = last_tracker_;
+  if (!find_tracker(texts_[1], tracker_ids_, tracker_index_, tracker)) return false;
+  const double* v = numbers_.data();
+  if (!surely_unit(v[2], v[3], v[4]) || !surely_unit(v[5], v[6], v[7])) return false;
+  double sigma = tracker_sigma_[tracker];
+  if (sigma_col_) {
+    sigma = numbers_[*sigma_col_];
+    if (!(sigma >= kMinStarSigma && sigma <= kMaxStarSigma)) return false;
+  }
+  last_tracker_ = tracker;
+  pending_star_.b_S = Eigen::Vector3d(v[2], v[3], v[4]);
+  pending_star_.r_I = Eigen::Vector3d(v[5], v[6], v[7]);
+  pending_star_.sigma = sigma;
+  if (star_id_col_) {
+    pending_star_.star_id.assign(texts_[*star_id_col_]);
+  } else {
+    pending_star_.star_id.clear();
+  }
+  pending_t_ = t;
+  pending_tracker_ = tracker;
+  pending_line_ = csv_.line();
+  ++rows_;
+  return true;
 }
 
 void StarReader::parse_row() {
@@ -193,12 +298,11 @@ void StarReader::parse_row() {
 bool StarReader::next(StarExposure& out) {
   if (!have_pending_) {
     if (at_end_) return false;
-    if (!csv_.next()) {
+    if (!read_row()) {
       at_end_ = true;
       if (rows_ == 0) no_data_rows(csv_);
       return false;
     }
-    parse_row();
   }
   have_pending_ = false;
   out.t = pending_t_;
@@ -219,15 +323,14 @@ bool StarReader::next(StarExposure& out) {
         throw InputError(csv_.file_name(), exposure_line_,
                          fmt::format("column 'tracker': tracker {} already has an exposure at t = {} (line {}); "
                                      "the rows of one exposure must be consecutive",
-                                     internal::quote(csv_.field(1)), out.t, tracker_line_at_t_[k]));
+                                     internal::quote(tracker_ids_[out.tracker]), out.t, tracker_line_at_t_[k]));
       }
     }
   }
   trackers_at_t_.push_back(out.tracker);
   tracker_line_at_t_.push_back(exposure_line_);
 
-  while (csv_.next()) {
-    parse_row();
+  while (read_row()) {
     if (pending_t_ == out.t && pending_tracker_ == out.tracker) {
       out.stars.push_back(std::move(pending_star_));
       exposure_line_ = pending_line_;
@@ -327,13 +430,62 @@ void TrackerAttitudeReader::init(std::span<const StarTracker> trackers) {
   if (present != 0 && present != 3) {
     csv_.fail("the sigma columns sigma_x,sigma_y,sigma_z must be given all together or not at all");
   }
+  kinds_ = field_kinds(csv_, {"tracker"});
+  numbers_.assign(kinds_.size(), 0.0);
+  texts_.assign(kinds_.size(), std::string_view());
 }
 
 bool TrackerAttitudeReader::next(TrackerAttitude& out) {
-  if (!csv_.next()) {
+  if (csv_.next_parsed(kinds_, numbers_.data(), texts_.data())) {
+    if (take_parsed_row(out)) return true;
+    csv_.split();
+  } else if (!csv_.next()) {
     if (rows_ == 0) no_data_rows(csv_);
     return false;
   }
+  take_row(out);
+  return true;
+}
+
+bool TrackerAttitudeReader::take_parsed_row(TrackerAttitude& out) {
+  // take_row's checks, without their messages.
+  const double t = numbers_[0];
+  if (rows_ > 0 && t < last_t_) return false;
+  std::size_t tracker = last_tracker_;
+  if (!(tracker < trackers_.size() && trackers_[tracker].id == texts_[1])) {
+    const auto it = tracker_index_.find(texts_[1]);
+    if (it == tracker_index_.end()) return false;
+    tracker = it->second;
+  }
+  const bool same_t = rows_ > 0 && t == last_t_;
+  if (same_t && std::find(trackers_at_t_.begin(), trackers_at_t_.end(), tracker) != trackers_at_t_.end()) return false;
+  const double* q = numbers_.data() + 2;
+  if (!(std::abs(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3] - 1.0) <= kSureSquaredNormMargin)) return false;
+  Eigen::Vector3d sigma;
+  if (sigma_col_[0]) {
+    for (int i = 0; i < 3; ++i) sigma[i] = numbers_[*sigma_col_[i]];
+  } else {
+    sigma = trackers_[tracker].attitude_sigma;
+  }
+  if (!attitude_sigma_valid(sigma)) return false;
+  last_tracker_ = tracker;
+  if (!same_t) {
+    trackers_at_t_.clear();
+    tracker_line_at_t_.clear();
+  }
+  out.t = t;
+  out.tracker = tracker;
+  out.q_I_S = Quaternion::from_xyzw(q[0], q[1], q[2], q[3]);
+  out.cov_S = attitude_covariance(sigma);
+  trackers_at_t_.push_back(tracker);
+  tracker_line_at_t_.push_back(csv_.line());
+  last_t_ = t;
+  last_line_ = csv_.line();
+  ++rows_;
+  return true;
+}
+
+void TrackerAttitudeReader::take_row(TrackerAttitude& out) {
   // Time: non-decreasing, and at most one attitude per tracker and t (the rule of stars.csv's
   // exposures; two solutions of one tracker at one instant are a duplicated row).
   const double t = csv_.number(0);
@@ -386,7 +538,6 @@ bool TrackerAttitudeReader::next(TrackerAttitude& out) {
   last_t_ = t;
   last_line_ = csv_.line();
   ++rows_;
-  return true;
 }
 
 TrackerAttitudeWriter::TrackerAttitudeWriter(const std::filesystem::path& file, std::span<const StarTracker> trackers,

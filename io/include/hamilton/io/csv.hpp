@@ -19,8 +19,14 @@
 //     no hexadecimal, no "nan"/"inf" and no values that overflow a double.
 //   * A line is at most kMaxLineLength bytes, so a reader's memory is bounded whatever the input.
 //
-// Readers stream: a Reader holds one line and one read block (kReadBlock) at a time, so memory
-// does not grow with the file length.
+// Readers stream: a Reader holds one read block (kReadBlock) and the part of one line that began in
+// the previous block, so memory does not grow with the file length. Records are parsed in place in
+// that block (no copy of a line or a field), and a file the Reader opened itself is read with
+// plain read() calls.
+// Speed: next_parsed() reads a record of a fixed shape (a number or a text per column) in one pass
+// over its bytes, for the sensor readers; the general next() is the reference of what is accepted,
+// and next_parsed() gives up (consuming nothing) on anything it does not handle, so every error
+// message comes from one place.
 // Writers format numbers with the shortest decimal form that reads back to the same double
 // (bit for bit, -0.0 included).
 #pragma once
@@ -30,6 +36,7 @@
 #include <iosfwd>
 #include <memory>
 #include <optional>
+#include <span>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -109,6 +116,26 @@ class Reader {
   /// Errors: truncated last line, blank line, line too long, wrong number of fields, empty field.
   bool next();
 
+  /// What next_parsed() expects in one column.
+  enum class FieldKind : unsigned char { number, text };
+
+  /// The fast path of next() for a reader that knows the kind of every column
+  /// (kinds.size() == columns().size()). When the next record is complete in the read block and in
+  /// the common form — every number field one that number() accepts, every text field one that
+  /// text() accepts, ended by "\n" or "\r\n", at most kMaxLineLength bytes — it consumes the record
+  /// (line() advances), stores field i in numbers[i] (a number column) or texts[i] (a text column;
+  /// a view into the read block, valid until the next read) and returns true: exactly the values
+  /// next() with number(i) / text(i) would give, bit for bit. Otherwise it consumes nothing and
+  /// returns false, and the caller calls next(), which reads the record the general way or reports
+  /// what is wrong with it (at the end of a block, at the end of the input and for every bad record).
+  /// field(), number() and text() refer to the previous record until split() is called.
+  bool next_parsed(std::span<const FieldKind> kinds, double* numbers, std::string_view* texts);
+
+  /// After next_parsed() returned true: splits that record into fields as next() does, so that
+  /// field(), number(), text() and fail(column, ...) refer to it (a reader that finds a value out
+  /// of its range reports it through the same code as for a record read by next()).
+  void split();
+
   /// Line number of the current record (after next()), or of the header (after read_header()).
   std::size_t line() const { return line_; }
   /// Raw text of field `i` of the current record (0 ≤ i < columns().size()).
@@ -126,23 +153,47 @@ class Reader {
   const std::string& file_name() const { return file_name_; }
 
  private:
-  // Reads one physical line into line_text_; false at a clean end of input.
-  bool read_line();
+  // A file descriptor that the reader opened and closes.
+  class OwnedFile {
+   public:
+    OwnedFile() = default;
+    explicit OwnedFile(int fd) : fd_(fd) {}
+    OwnedFile(OwnedFile&& o) noexcept : fd_(o.fd_) { o.fd_ = -1; }
+    OwnedFile& operator=(OwnedFile&& o) noexcept;
+    OwnedFile(const OwnedFile&) = delete;
+    OwnedFile& operator=(const OwnedFile&) = delete;
+    ~OwnedFile();
+    int get() const { return fd_; }
 
-  std::unique_ptr<std::istream> owned_;  // set when the reader opened the file itself
-  std::istream* in_ = nullptr;
+   private:
+    int fd_ = -1;
+  };
+
+  Reader(OwnedFile file, std::string file_name);
+
+  // Finds the next physical line in the buffer (reading blocks as needed) and sets line_begin_ /
+  // line_end_ to its text; false at a clean end of input.
+  bool read_line();
+  // Reads up to kReadBlock bytes to buf_ + at; the count (0 at the end of the input).
+  std::size_t read_block(std::size_t at);
+  std::string_view line_text() const { return {buf_.get() + line_begin_, line_end_ - line_begin_}; }
+
+  OwnedFile file_;                 // set when the reader opened the file itself (then in_ is null)
+  std::istream* in_ = nullptr;     // otherwise the stream it reads
   std::string file_name_;
   std::size_t line_ = 0;
   bool header_read_ = false;
   std::vector<std::string> columns_;
   std::vector<bool> may_be_empty_;
-  std::string line_text_;
-  // Block buffer over the stream: lines are found with memchr instead of a virtual call per byte.
-  // Bounded (kReadBlock bytes), so memory still does not grow with the file.
-  std::vector<char> block_;
-  std::size_t block_pos_ = 0;
-  std::size_t block_end_ = 0;
-  std::vector<std::size_t> field_begin_;  // offsets into line_text_; one past the end at back()
+  // The read buffer: the start of a line that began in the previous block (at most
+  // kMaxLineLength bytes, moved to the front) followed by one block. Bytes [pos_, end_) are unread;
+  // the current line's text is [line_begin_, line_end_) (without its line break).
+  std::unique_ptr<char[]> buf_;
+  std::size_t pos_ = 0;
+  std::size_t end_ = 0;
+  std::size_t line_begin_ = 0;
+  std::size_t line_end_ = 0;
+  std::vector<std::size_t> field_begin_;  // offsets from line_begin_; one past the end at back()
 };
 
 }  // namespace hamilton::io::csv

@@ -179,6 +179,8 @@ class GyroReader {
 
  private:
   void init();
+  // The checks of the current row (split into fields), each with its message.
+  void take_row(GyroSample& out);
   csv::Reader csv_;
   std::size_t rows_ = 0;
   double last_t_ = 0.0;
@@ -201,11 +203,21 @@ class StarReader {
 
  private:
   void init(std::span<const StarTracker> trackers);
-  // Parses the current csv row into pending_*.
+  // Reads the next row into pending_*; false at the end of the file.
+  bool read_row();
+  // Takes the row csv_.next_parsed() read into pending_* when it passes every check (a subset of
+  // parse_row's); false (nothing changed) otherwise.
+  bool take_parsed_row();
+  // Parses the current csv row (split into fields) into pending_*, with every check and message.
   void parse_row();
 
   csv::Reader csv_;
   std::map<std::string, std::size_t, std::less<>> tracker_index_;
+  std::vector<std::string> tracker_ids_;
+  std::size_t last_tracker_ = 0;  // index of the last tracker read: the likely one of the next row
+  std::vector<csv::Reader::FieldKind> kinds_;
+  std::vector<double> numbers_;
+  std::vector<std::string_view> texts_;
   std::vector<double> tracker_sigma_;
   std::optional<std::size_t> sigma_col_;
   std::optional<std::size_t> star_id_col_;
@@ -244,9 +256,18 @@ class TrackerAttitudeReader {
 
  private:
   void init(std::span<const StarTracker> trackers);
+  // Takes the row csv_.next_parsed() read when it passes every check (a subset of take_row's);
+  // false (nothing changed) otherwise.
+  bool take_parsed_row(TrackerAttitude& out);
+  // The checks of the current row (split into fields), each with its message.
+  void take_row(TrackerAttitude& out);
   csv::Reader csv_;
   std::map<std::string, std::size_t, std::less<>> tracker_index_;
   std::vector<StarTracker> trackers_;
+  std::size_t last_tracker_ = 0;
+  std::vector<csv::Reader::FieldKind> kinds_;
+  std::vector<double> numbers_;
+  std::vector<std::string_view> texts_;
   std::optional<std::size_t> sigma_col_[3];  // all set or none
   std::size_t rows_ = 0;
   double last_t_ = 0.0;
