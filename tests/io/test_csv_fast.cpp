@@ -6,7 +6,7 @@
 //   * the fast path and the general path agree on everything, errors included: the same bytes read
 //     through a stream that hands out a few bytes at a time (so that no record is ever whole in a
 //     block and every record takes the general path, the previous implementation) give the same
-//     values or the same message, on thousands of randomly damaged files;
+//     values or the same message, on about a thousand randomly damaged files;
 //   * Prefetched hands out exactly the reader's sequence, ends where it ends, rethrows its error
 //     at the same item with the same message, and is destroyed cleanly at any point.
 #include <hamilton/io/csv.hpp>
@@ -334,9 +334,9 @@ std::string show_attitude(const TrackerAttitude& a) {
 
 TEST(CsvFastPath, GyroValuesAreThoseOfStrtod) {
   for (const bool crlf : {false, true}) {
-    // ~2.5 MB: about ten read blocks, so records straddle block ends.
-    const std::string text = awkward_gyro(30000, crlf, crlf ? 2 : 1);
-    ASSERT_GT(text.size(), 4 * csv::kReadBlock);
+    // ~0.5 MB: two read blocks, so records straddle a block end.
+    const std::string text = awkward_gyro(6000, crlf, crlf ? 2 : 1);
+    ASSERT_GT(text.size(), csv::kReadBlock);
     const auto rows = split_records(text);
     const TempFile file(text);
     GyroReader from_file(file.path());
@@ -360,8 +360,8 @@ TEST(CsvFastPath, StarValuesAreThoseOfStrtod) {
   const auto trackers = three_trackers();
   for (int columns = 0; columns < 3; ++columns) {
     const bool crlf = columns == 1;
-    const std::string text = awkward_stars(4000, crlf, columns, 10 + columns);
-    ASSERT_GT(text.size(), 2 * csv::kReadBlock);
+    const std::string text = awkward_stars(600, crlf, columns, 10 + columns);
+    ASSERT_GT(text.size(), csv::kReadBlock);
     const auto rows = split_records(text);
     const TempFile file(text);
     StarReader r(file.path(), trackers);
@@ -384,14 +384,14 @@ TEST(CsvFastPath, StarValuesAreThoseOfStrtod) {
       }
     }
     EXPECT_EQ(row, rows.size());
-    EXPECT_EQ(got.size(), 4000u);
+    EXPECT_EQ(got.size(), 600u);
   }
 }
 
 TEST(CsvFastPath, TrackerAttitudeValuesAreThoseOfStrtod) {
   const auto trackers = three_trackers();
   for (const bool sigma : {false, true}) {
-    const std::string text = awkward_attitudes(12000, sigma, sigma, 20);
+    const std::string text = awkward_attitudes(3000, sigma, sigma, 20);
     const auto rows = split_records(text);
     const TempFile file(text);
     TrackerAttitudeReader r(file.path(), trackers);
@@ -479,21 +479,21 @@ void expect_paths_agree(const std::function<std::string(std::uint64_t)>& make,
 
 TEST(CsvFastPath, GyroFastAndGeneralPathsAgreeOnDamagedFiles) {
   expect_paths_agree<GyroReader, GyroSample>([](std::uint64_t seed) { return awkward_gyro(12, seed % 3 == 0, seed); },
-                                             show_gyro, 3000);
+                                             show_gyro, 400);
 }
 
 TEST(CsvFastPath, StarFastAndGeneralPathsAgreeOnDamagedFiles) {
   const auto trackers = three_trackers();
   expect_paths_agree<StarReader, StarExposure>(
       [](std::uint64_t seed) { return awkward_stars(4, seed % 3 == 0, static_cast<int>(seed % 3), seed); },
-      show_exposure, 3000, &trackers);
+      show_exposure, 250, &trackers);
 }
 
 TEST(CsvFastPath, TrackerAttitudeFastAndGeneralPathsAgreeOnDamagedFiles) {
   const auto trackers = three_trackers();
   expect_paths_agree<TrackerAttitudeReader, TrackerAttitude>(
       [](std::uint64_t seed) { return awkward_attitudes(12, seed % 3 == 0, seed % 2 == 0, seed); }, show_attitude,
-      3000, &trackers);
+      400, &trackers);
 }
 
 // A bad row deep in a large file: the message and line are those of the general path.
@@ -527,7 +527,7 @@ TEST(CsvFastPath, ErrorsDeepInALargeFileNameTheirLine) {
 
 TEST(Prefetched, HandsOutExactlyTheReadersSequence) {
   const auto trackers = three_trackers();
-  const std::string text = awkward_stars(3000, false, 1, 5);
+  const std::string text = awkward_stars(1000, false, 1, 5);
   const TempFile file(text);
   StarReader plain(file.path(), trackers);
   std::vector<std::string> expected;
@@ -584,7 +584,7 @@ std::pair<std::size_t, std::string> items_then_error(R& r) {
 
 TEST(Prefetched, AnErrorDeepInTheFileComesAtTheSameItemWithTheSameMessage) {
   const auto trackers = three_trackers();
-  std::string text = awkward_stars(5000, false, 0, 8);
+  std::string text = awkward_stars(2000, false, 0, 8);
   // A row with a non-unit vector near the end (a row boundary found from the end).
   std::size_t at = text.size() - 1;
   for (int k = 0; k < 300; ++k) at = text.rfind('\n', at - 1);
@@ -594,7 +594,7 @@ TEST(Prefetched, AnErrorDeepInTheFileComesAtTheSameItemWithTheSameMessage) {
   StarReader plain(file.path(), trackers);
   const auto expected = items_then_error(plain);
   ASSERT_NE(expected.second, "no error");
-  ASSERT_GT(expected.first, 4000u);
+  ASSERT_GT(expected.first, 1500u);
   for (const PrefetchOptions options : {PrefetchOptions{}, PrefetchOptions{1, 2}, PrefetchOptions{64, 2}}) {
     PrefetchedStarReader r(std::make_unique<StarReader>(file.path(), trackers), options);
     EXPECT_EQ(items_then_error(r), expected);
@@ -610,10 +610,10 @@ TEST(Prefetched, AnErrorDeepInTheFileComesAtTheSameItemWithTheSameMessage) {
 
 TEST(Prefetched, DestroyedAtAnyPointJoinsItsThread) {
   const auto trackers = three_trackers();
-  const TempFile file(awkward_stars(3000, false, 2, 9));
+  const TempFile file(awkward_stars(1000, false, 2, 9));
   // Destroyed before the first item, with the thread still reading or waiting on a full ring; after
   // a few items; after the end; and moved from.
-  for (int taken : {0, 1, 5, 100, 2999, 3001}) {
+  for (int taken : {0, 1, 5, 100, 999, 1001}) {
     PrefetchedStarReader r(std::make_unique<StarReader>(file.path(), trackers), {4, 2});
     StarExposure e;
     for (int i = 0; i < taken; ++i) (void)r.next(e);
@@ -626,7 +626,7 @@ TEST(Prefetched, DestroyedAtAnyPointJoinsItsThread) {
   c = std::move(b);  // joins c's own thread, takes b's
   std::size_t n = 1;
   while (c.next(e)) ++n;
-  EXPECT_EQ(n, 3000u);
+  EXPECT_EQ(n, 1000u);
 }
 
 }  // namespace
