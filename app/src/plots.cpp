@@ -536,4 +536,233 @@ void write_svg(const std::filesystem::path& file, const Figure& figure) {
   out.commit();
 }
 
+// ---- log–log plots ------------------------------------------------------------------------------
+
+namespace {
+
+// log10 of a positive finite value; NaN otherwise, so that the linear code paths treat a value
+// that has no place on a log axis like a missing one.
+double log_or_nan(double v) {
+  return std::isfinite(v) && v > 0.0 ? std::log10(v) : std::numeric_limits<double>::quiet_NaN();
+}
+
+void log_in_place(std::vector<double>& v) {
+  for (double& x : v) x = log_or_nan(x);
+}
+
+// The decade exponents [floor(min), ceil(max)] of the (already log10) values; a single decade
+// when there are no values or they are all one power of ten.
+std::pair<double, double> decade_domain(const MinMax& m) {
+  if (m.empty()) return {0.0, 1.0};
+  double lo = std::floor(m.lo), hi = std::ceil(m.hi);
+  if (hi <= lo) hi = lo + 1.0;
+  return {lo, hi};
+}
+
+std::optional<std::pair<double, double>> log_range(const std::optional<std::pair<double, double>>& r) {
+  if (!r) return std::nullopt;
+  const double a = log_or_nan(std::min(r->first, r->second)), b = log_or_nan(std::max(r->first, r->second));
+  if (!std::isfinite(a) || !std::isfinite(b) || !(b > a)) return std::nullopt;
+  return std::make_pair(a, b);
+}
+
+// The figure with every coordinate replaced by its log10 and fixed domains on whole decades, so
+// that layout() and the linear renderers draw it on log axes.
+Figure log_figure(const Figure& figure) {
+  Figure f = figure;
+  MinMax xs;
+  for (Panel& p : f.panels) {
+    MinMax ys;
+    for (LineSeries& s : p.lines) {
+      log_in_place(s.x);
+      log_in_place(s.y);
+      for (const double v : s.x) xs.add(v);
+      for (const double v : s.y) ys.add(v);
+    }
+    for (PointSeries& s : p.points) {
+      log_in_place(s.x);
+      log_in_place(s.y);
+      for (const double v : s.x) xs.add(v);
+      for (const double v : s.y) ys.add(v);
+    }
+    for (Band& b : p.bands) {
+      log_in_place(b.x);
+      log_in_place(b.low);
+      log_in_place(b.high);
+      for (const double v : b.x) xs.add(v);
+      for (const double v : b.low) ys.add(v);
+      for (const double v : b.high) ys.add(v);
+    }
+    for (HorizontalLine& h : p.hlines) {
+      h.y = log_or_nan(h.y);
+      ys.add(h.y);
+    }
+    const auto fixed = log_range(p.y_range);
+    p.y_range = fixed ? *fixed : decade_domain(ys);
+  }
+  const auto fixed = log_range(figure.x_range);
+  f.x_range = fixed ? *fixed : decade_domain(xs);
+  return f;
+}
+
+struct LogTicks {
+  std::vector<double> major;  // decade exponents inside the domain
+  std::vector<double> minor;  // log10(m · 10^k), m = 2 … 9, inside the domain
+};
+
+LogTicks log_ticks(double lo, double hi) {
+  LogTicks t;
+  const double eps = 1e-9 * (hi - lo);
+  for (double k = std::ceil(lo - eps); k <= hi + eps; k += 1.0) t.major.push_back(k);
+  if (hi - lo <= 4.0 + eps) {
+    for (double k = std::floor(lo); k < hi; k += 1.0) {
+      for (int m = 2; m <= 9; ++m) {
+        const double v = k + std::log10(static_cast<double>(m));
+        if (v > lo + eps && v < hi - eps) t.minor.push_back(v);
+      }
+    }
+  }
+  return t;
+}
+
+std::string decade_label(double k) {
+  const int e = static_cast<int>(std::lround(k));
+  if (e >= -4 && e <= 5) {
+    const double v = std::pow(10.0, e);
+    return format_tick(v, v);
+  }
+  return fmt::format("1e{}", e);
+}
+
+}  // namespace
+
+std::vector<PlotArea> loglog_layout(const Figure& figure) { return layout(log_figure(figure)); }
+
+std::string render_loglog_svg(const Figure& figure) {
+  const Figure lf = log_figure(figure);
+  const std::vector<LegendEntry> entries = legend_entries(lf);
+  const auto rows = legend_rows(lf, entries);
+  const std::vector<PlotArea> areas = layout(lf);
+  const double top = top_margin(rows.size());
+  const double height = top + static_cast<double>(lf.panels.size()) * lf.panel_height +
+                        static_cast<double>(lf.panels.size() > 0 ? lf.panels.size() - 1 : 0) * kPanelGap +
+                        kMarginBottom;
+  std::string out;
+  out += "<?xml version=\"1.0\" encoding=\"UTF-8\" standalone=\"no\"?>\n";
+  out += fmt::format(
+      "<svg xmlns=\"http://www.w3.org/2000/svg\" version=\"1.1\" width=\"{0:.0f}\" height=\"{1:.0f}\" "
+      "viewBox=\"0 0 {0:.0f} {1:.0f}\" font-family=\"sans-serif\" font-size=\"12\">\n",
+      lf.width, height);
+  out += "<title>" + xml_escape(lf.title) + "</title>\n";
+  out += "<rect x=\"0\" y=\"0\" width=\"100%\" height=\"100%\" fill=\"white\"/>\n";
+  out += fmt::format("<text x=\"{:.2f}\" y=\"24\" font-size=\"15\" font-weight=\"bold\" text-anchor=\"middle\">{}</text>\n",
+                     lf.width / 2, xml_escape(lf.title));
+  for (std::size_t r = 0; r < rows.size(); ++r) {
+    const double y = 46.0 + kLegendRowHeight * static_cast<double>(r);
+    for (const auto& [x, e] : rows[r]) {
+      render_legend_swatch(out, *e, x, y);
+      out += fmt::format("<text x=\"{:.2f}\" y=\"{:.2f}\">{}</text>\n", x + 24, y + 4, xml_escape(e->label));
+    }
+  }
+  out += "<defs>\n";
+  for (std::size_t k = 0; k < areas.size(); ++k) {
+    const PlotArea& a = areas[k];
+    out += fmt::format("<clipPath id=\"panel{}\"><rect x=\"{:.2f}\" y=\"{:.2f}\" width=\"{:.2f}\" height=\"{:.2f}\"/></clipPath>\n",
+                       k, a.left, a.top, a.width, a.height);
+  }
+  out += "</defs>\n";
+  for (std::size_t k = 0; k < areas.size(); ++k) {
+    const PlotArea& a = areas[k];
+    const Panel& p = lf.panels[k];
+    const bool bottom = k + 1 == areas.size();
+    const LogTicks xt = log_ticks(a.x_min, a.x_max), yt = log_ticks(a.y_min, a.y_max);
+    out += fmt::format("<g id=\"panel-{}\">\n", k);
+    out += fmt::format("<rect x=\"{:.2f}\" y=\"{:.2f}\" width=\"{:.2f}\" height=\"{:.2f}\" fill=\"#fafafa\" stroke=\"none\"/>\n",
+                       a.left, a.top, a.width, a.height);
+    for (const double t : xt.minor) {
+      out += fmt::format("<line x1=\"{0:.2f}\" y1=\"{1:.2f}\" x2=\"{0:.2f}\" y2=\"{2:.2f}\" stroke=\"#eeeeee\"/>\n", a.px(t),
+                         a.top, a.top + a.height);
+    }
+    for (const double t : yt.minor) {
+      out += fmt::format("<line x1=\"{:.2f}\" y1=\"{:.2f}\" x2=\"{:.2f}\" y2=\"{:.2f}\" stroke=\"#eeeeee\"/>\n", a.left,
+                         a.py(t), a.left + a.width, a.py(t));
+    }
+    for (const double t : xt.major) {
+      const double X = a.px(t);
+      out += fmt::format("<line x1=\"{0:.2f}\" y1=\"{1:.2f}\" x2=\"{0:.2f}\" y2=\"{2:.2f}\" stroke=\"#cccccc\"/>\n", X,
+                         a.top, a.top + a.height);
+      if (bottom) {
+        out += fmt::format("<text x=\"{:.2f}\" y=\"{:.2f}\" text-anchor=\"middle\">{}</text>\n", X,
+                           a.top + a.height + 16, xml_escape(decade_label(t)));
+      }
+    }
+    for (const double t : yt.major) {
+      const double Y = a.py(t);
+      out += fmt::format("<line x1=\"{:.2f}\" y1=\"{:.2f}\" x2=\"{:.2f}\" y2=\"{:.2f}\" stroke=\"#cccccc\"/>\n", a.left, Y,
+                         a.left + a.width, Y);
+      out += fmt::format("<text x=\"{:.2f}\" y=\"{:.2f}\" text-anchor=\"end\">{}</text>\n", a.left - 6, Y + 4,
+                         xml_escape(decade_label(t)));
+    }
+    out += fmt::format(
+        "<text transform=\"translate({:.2f},{:.2f}) rotate(-90)\" text-anchor=\"middle\">{}</text>\n", 16.0,
+        a.top + a.height / 2, xml_escape(p.y_label));
+    out += fmt::format("<g clip-path=\"url(#panel{})\">\n", k);
+    for (const Band& b : p.bands) render_band(out, b, a);
+    for (const HorizontalLine& h : p.hlines) {
+      if (!std::isfinite(h.y)) continue;
+      const double Y = clamp_coord(a.py(h.y));
+      out += fmt::format("<line x1=\"{:.2f}\" y1=\"{:.2f}\" x2=\"{:.2f}\" y2=\"{:.2f}\" stroke=\"{}\" stroke-width=\"1.2\"{}/>\n",
+                         a.left, Y, a.left + a.width, Y, xml_escape(h.color), dash_attr(h.dashed));
+    }
+    for (const LineSeries& s : p.lines) render_line(out, s, a);
+    for (const PointSeries& s : p.points) render_points(out, s, a);
+    out += "</g>\n";
+    out += fmt::format("<rect x=\"{:.2f}\" y=\"{:.2f}\" width=\"{:.2f}\" height=\"{:.2f}\" fill=\"none\" stroke=\"#333333\"/>\n",
+                       a.left, a.top, a.width, a.height);
+    out += "</g>\n";
+  }
+  if (!areas.empty()) {
+    const PlotArea& a = areas.back();
+    out += fmt::format("<text x=\"{:.2f}\" y=\"{:.2f}\" text-anchor=\"middle\">{}</text>\n", a.left + a.width / 2,
+                       a.top + a.height + 36, xml_escape(lf.x_label));
+  }
+  out += "</svg>\n";
+  return out;
+}
+
+void write_loglog_svg(const std::filesystem::path& file, const Figure& figure) {
+  const std::string text = render_loglog_svg(figure);
+  io::AtomicFile out(file);
+  out.stream().write(text.data(), static_cast<std::streamsize>(text.size()));
+  out.commit();
+}
+
+std::optional<PowerLawFit> fit_power_law(const std::vector<double>& x, const std::vector<double>& y) {
+  // Centred sums: the slope of log y on log x without the cancellation of the raw-moment formula.
+  std::vector<std::pair<double, double>> v;
+  for (std::size_t i = 0; i < std::min(x.size(), y.size()); ++i) {
+    const double lx = log_or_nan(x[i]), ly = log_or_nan(y[i]);
+    if (std::isfinite(lx) && std::isfinite(ly)) v.emplace_back(lx, ly);
+  }
+  if (v.size() < 2) return std::nullopt;
+  double mx = 0.0, my = 0.0;
+  for (const auto& [a, b] : v) {
+    mx += a;
+    my += b;
+  }
+  mx /= static_cast<double>(v.size());
+  my /= static_cast<double>(v.size());
+  double sxx = 0.0, sxy = 0.0;
+  for (const auto& [a, b] : v) {
+    sxx += (a - mx) * (a - mx);
+    sxy += (a - mx) * (b - my);
+  }
+  if (!(sxx > 0.0)) return std::nullopt;
+  PowerLawFit f;
+  f.exponent = sxy / sxx;
+  f.coefficient = std::pow(10.0, my - f.exponent * mx);
+  f.points = v.size();
+  return f;
+}
+
 }  // namespace hamilton::cli

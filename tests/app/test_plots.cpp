@@ -15,6 +15,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <cstdlib>
 #include <fstream>
 #include <limits>
@@ -623,6 +624,150 @@ TEST(NeesWindow, IsOddAndAboutOneFiftieth) {
   EXPECT_EQ(nees_window(49), 1u);
   EXPECT_EQ(nees_window(100), 3u);
   EXPECT_EQ(nees_window(86400), 1729u);
+}
+
+// ---- log–log plots and the power-law fit --------------------------------------------------------
+
+// The x positions of the centred texts (the bottom panel's tick labels, then the x label), by text.
+std::vector<std::pair<std::string, double>> x_tick_labels(const std::string& svg) {
+  std::vector<std::pair<std::string, double>> out;
+  for (std::size_t p = svg.find("<text x=\""); p != std::string::npos; p = svg.find("<text x=\"", p + 1)) {
+    const std::size_t close = svg.find('>', p);
+    const std::string tag = svg.substr(p, close - p);
+    if (tag.find("text-anchor=\"middle\"") == std::string::npos) continue;
+    const std::size_t end = svg.find("</text>", close);
+    out.emplace_back(svg.substr(close + 1, end - close - 1), std::stod(tag.substr(9)));
+  }
+  return out;
+}
+
+std::string circle_at(double x, double y) {
+  char buf[80];
+  std::snprintf(buf, sizeof buf, "<circle cx=\"%.2f\" cy=\"%.2f\"", x, y);
+  return buf;
+}
+
+TEST(LogLog, APowerLawIsAStraightLineOfItsExponentsSlope) {
+  Figure f;
+  f.x_label = "span [h]";
+  Panel p;
+  p.y_label = "t [s]";
+  LineSeries s;
+  s.label = "t = 0.5 h^1.5";
+  for (double x = 1.0; x <= 168.0; x *= 1.3) {
+    s.x.push_back(x);
+    s.y.push_back(0.5 * std::pow(x, 1.5));
+  }
+  p.lines.push_back(s);
+  f.panels.push_back(p);
+  const std::string svg = render_loglog_svg(f);
+  expect_valid_svg(svg);
+  // Decades: x in [1, 146.2] (1.3¹⁹) → 1 … 1000; y in [0.5, 884] → 0.1 … 1000.
+  const auto labels = x_tick_labels(panels_part(svg));
+  std::vector<std::string> names;
+  for (const auto& [name, x] : labels) names.push_back(name);
+  ASSERT_GE(names.size(), 4u);
+  EXPECT_EQ(std::vector<std::string>(names.begin(), names.begin() + 4), (std::vector<std::string>{"1", "10", "100", "1000"}));
+  // Equal spacing of the decades (a log axis), from the rendered labels.
+  const double decade_px_x = labels[1].second - labels[0].second;
+  EXPECT_NEAR(labels[2].second - labels[1].second, decade_px_x, 0.01);
+  EXPECT_NEAR(labels[3].second - labels[2].second, decade_px_x, 0.01);
+  const std::vector<PlotArea> areas = loglog_layout(f);
+  ASSERT_EQ(areas.size(), 1u);
+  EXPECT_DOUBLE_EQ(areas[0].x_min, 0.0);
+  EXPECT_DOUBLE_EQ(areas[0].x_max, 3.0);
+  EXPECT_DOUBLE_EQ(areas[0].y_min, -1.0);
+  EXPECT_DOUBLE_EQ(areas[0].y_max, 3.0);
+  const double decade_px_y = areas[0].height / 4.0;
+  // Every drawn vertex is on one straight line of slope −1.5 · decade_px_y / decade_px_x (pixel y
+  // grows downwards), through x = 1 at the first label.
+  const auto lines = polylines(panels_part(svg));
+  ASSERT_EQ(lines.size(), 1u);
+  ASSERT_GE(lines[0].size(), 10u);
+  const double slope = -1.5 * decade_px_y / decade_px_x;
+  const auto [x0, y0] = lines[0].front();
+  EXPECT_NEAR(x0, labels[0].second, 0.01);
+  for (const auto& [x, y] : lines[0]) EXPECT_NEAR(y, y0 + slope * (x - x0), 0.02);
+}
+
+TEST(LogLog, NonPositiveValuesBreakTheLineAndFixedRangesAreKept) {
+  Figure f;
+  f.x_range = {{1.0, 1e4}};
+  Panel p;
+  p.y_range = {{1e-3, 1e3}};
+  p.lines.push_back({.label = "", .x = {1, 10, 100, 1000, 1e4}, .y = {1, 2, 0.0, 4, 5}});
+  p.points.push_back({.label = "", .x = {10, -1, 100}, .y = {1, 1, -5}});
+  p.hlines.push_back({.label = "", .y = -1.0});
+  f.panels.push_back(p);
+  const std::string svg = render_loglog_svg(f);
+  expect_valid_svg(svg);
+  const auto lines = polylines(panels_part(svg));
+  ASSERT_EQ(lines.size(), 2u);  // (1, 10) and (1000, 10⁴): the zero breaks it
+  EXPECT_EQ(lines[0].size(), 2u);
+  EXPECT_EQ(lines[1].size(), 2u);
+  EXPECT_EQ(count(panels_part(svg), "<circle"), 1u);  // only (10, 1)
+  const PlotArea a = loglog_layout(f)[0];
+  EXPECT_DOUBLE_EQ(a.x_min, 0.0);
+  EXPECT_DOUBLE_EQ(a.x_max, 4.0);
+  EXPECT_DOUBLE_EQ(a.y_min, -3.0);
+  EXPECT_DOUBLE_EQ(a.y_max, 3.0);
+  // The point (10, 1) by hand: a quarter of the width, half the height.
+  EXPECT_NE(svg.find(circle_at(a.left + a.width / 4, a.top + a.height / 2)), std::string::npos);
+  for (const char* label : {">0.001<", ">0.01<", ">0.1<", ">1<", ">10<", ">100<", ">1000<", ">10000<"}) {
+    EXPECT_NE(svg.find(label), std::string::npos) << label;
+  }
+}
+
+TEST(LogLog, FarDecadesAreLabelledWithAnExponent) {
+  Figure f;
+  Panel p;
+  p.points.push_back({.label = "", .x = {1e-9, 1e9}, .y = {1e7, 1e8}});
+  f.panels.push_back(p);
+  const std::string svg = render_loglog_svg(f);
+  expect_valid_svg(svg);
+  for (const char* label : {">1e-9<", ">1e-5<", ">0.0001<", ">100000<", ">1e6<", ">1e9<", ">1e7<", ">1e8<"}) {
+    EXPECT_NE(svg.find(label), std::string::npos) << label;
+  }
+}
+
+TEST(PowerLaw, RecoversAnExactLawAndMatchesAnIndependentLeastSquares) {
+  const std::vector<double> x = {3600, 21600, 86400, 259200, 604800};
+  std::vector<double> y;
+  for (const double v : x) y.push_back(2e-5 * std::pow(v, 1.07));
+  const auto exact = fit_power_law(x, y);
+  ASSERT_TRUE(exact.has_value());
+  EXPECT_NEAR(exact->exponent, 1.07, 1e-12);
+  EXPECT_NEAR(exact->coefficient / 2e-5, 1.0, 1e-10);
+  EXPECT_EQ(exact->points, 5u);
+  // Scattered data: against the normal equations of [1 ln x] β = ln y solved by Eigen-free
+  // Cramer's rule in natural logarithms (the fit works in log10; the slope is the same).
+  const std::vector<double> ys = {0.09, 0.41, 1.9, 5.2, 13.0};
+  double n = 0, sx = 0, sy = 0, sxx = 0, sxy = 0;
+  for (std::size_t i = 0; i < x.size(); ++i) {
+    const double a = std::log(x[i]), b = std::log(ys[i]);
+    n += 1;
+    sx += a;
+    sy += b;
+    sxx += a * a;
+    sxy += a * b;
+  }
+  const double slope = (n * sxy - sx * sy) / (n * sxx - sx * sx);
+  const double intercept = (sy - slope * sx) / n;
+  const auto fit = fit_power_law(x, ys);
+  ASSERT_TRUE(fit.has_value());
+  EXPECT_NEAR(fit->exponent, slope, 1e-9);
+  EXPECT_NEAR(std::log(fit->coefficient), intercept, 1e-8);
+}
+
+TEST(PowerLaw, IgnoresUnusablePairsAndNeedsTwoDistinctX) {
+  const auto fit = fit_power_law({1, 0, 10, -3, 100, std::numeric_limits<double>::quiet_NaN()}, {2, 5, 20, 5, 200, 1});
+  ASSERT_TRUE(fit.has_value());
+  EXPECT_EQ(fit->points, 3u);
+  EXPECT_NEAR(fit->exponent, 1.0, 1e-12);
+  EXPECT_NEAR(fit->coefficient, 2.0, 1e-12);
+  EXPECT_FALSE(fit_power_law({5, 5, 5}, {1, 2, 3}).has_value());
+  EXPECT_FALSE(fit_power_law({5}, {1}).has_value());
+  EXPECT_FALSE(fit_power_law({}, {}).has_value());
 }
 
 }  // namespace

@@ -147,4 +147,37 @@ std::string render_svg(const Figure& figure);
 /// Writes render_svg(figure) to `file` atomically. Errors: std::system_error naming the file.
 void write_svg(const std::filesystem::path& file, const Figure& figure);
 
+// ---- log–log plots (power laws: time and memory against the record length) -------------------
+//
+// render_loglog_svg draws a Figure with both axes logarithmic (base 10). Every value is mapped
+// through log10 first, then exactly as render_svg maps it; a value that is not > 0 (or not finite)
+// is treated like a non-finite one: it breaks a line or a band, and a point there is not drawn.
+// Domains are widened to whole decades (the data in [3, 300] give 1 … 1000); a fixed x_range /
+// y_range (low < high, both > 0) is used as given. Major ticks, grid lines and labels at every
+// decade (10^k labelled as a plain number for −4 ≤ k ≤ 5, else "1e<k>"), light grid lines at
+// 2…9 × 10^k when the axis spans at most 4 decades. A power law y = c xᵖ is a straight line of
+// pixel slope p × (pixels per y decade) / (pixels per x decade). Same document rules as
+// render_svg (standalone SVG 1.1, escaped text, nothing non-finite written).
+
+/// Where the data of each panel land on log axes: PlotArea in log10 units (x_min, x_max, y_min,
+/// y_max are decade exponents), so area.px(std::log10(x)) is the pixel of x.
+std::vector<PlotArea> loglog_layout(const Figure& figure);
+
+/// The complete SVG document of `figure` on log–log axes.
+std::string render_loglog_svg(const Figure& figure);
+
+/// Writes render_loglog_svg(figure) to `file` atomically. Errors: std::system_error naming the file.
+void write_loglog_svg(const std::filesystem::path& file, const Figure& figure);
+
+/// y = coefficient · x^exponent fitted by least squares of log y on log x.
+struct PowerLawFit {
+  double exponent = 0.0;
+  double coefficient = 0.0;
+  std::size_t points = 0;  ///< pairs used
+};
+
+/// The fit over the pairs (x[i], y[i]) with both finite and > 0 (others are ignored); nullopt when
+/// fewer than two distinct x remain. Precondition: x.size() == y.size().
+std::optional<PowerLawFit> fit_power_law(const std::vector<double>& x, const std::vector<double>& y);
+
 }  // namespace hamilton::cli
