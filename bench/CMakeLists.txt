@@ -25,3 +25,12 @@ target_include_directories(bench_batch PRIVATE ${PROJECT_SOURCE_DIR}/tests)
 target_link_libraries(bench_batch PRIVATE hamilton_batch benchmark::benchmark hamilton_warnings)
 add_executable(bench_mekf mekf_bench.cpp)
 target_link_libraries(bench_mekf PRIVATE hamilton::estimation benchmark::benchmark hamilton_warnings)
+# Issue 15 target 5: the batch against a textbook Ceres formulation in the same run (docs/bench-notes/bench-scale.md).
+add_executable(bench_textbook_batch textbook_batch_bench.cpp)
+target_include_directories(bench_textbook_batch PRIVATE ${PROJECT_SOURCE_DIR}/tests)
+target_link_libraries(bench_textbook_batch PRIVATE hamilton_batch Ceres::ceres benchmark::benchmark hamilton_warnings)
+# Issue 15 target 6: the scaling curve's fit and log-log plot from scripts/scaling.sh's CSV.
+if(HAMILTON_BUILD_CLI)
+  add_executable(scaling_plot scaling_plot.cpp)
+  target_link_libraries(scaling_plot PRIVATE hamilton::app fmt::fmt hamilton_warnings)
+endif()
