@@ -16,6 +16,7 @@ option(HAMILTON_BUILD_CLI "Build the hamilton program" ON)
 option(HAMILTON_WERROR "Treat warnings in hamilton's own code as errors" OFF)
 option(HAMILTON_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(HAMILTON_FUZZ "Build only the libFuzzer targets (requires clang)" OFF)
+option(HAMILTON_NATIVE "Compile hamilton's own code for this machine's CPU (-march=native): faster, not portable" OFF)
 
 find_program(HAMILTON_CCACHE ccache)
 if(HAMILTON_CCACHE AND NOT CMAKE_CXX_COMPILER_LAUNCHER)
@@ -51,6 +52,23 @@ if(HAMILTON_SANITIZE)
   # uses plain malloc: a dynamic Eigen object allocated on one side and freed on the other then
   # corrupts the heap. glibc on LP64 does align to 16 bytes, so keep Eigen's normal choice.
   add_compile_definitions(EIGEN_MALLOC_ALREADY_ALIGNED=1)
+endif()
+
+# -march=native for every target of this build (libraries, program, tests, benchmarks), as a
+# directory option: it is not a usage requirement of the exported targets. Eigen's alignment is
+# pinned to the portable build's 16 bytes (-march=native with AVX would make it 32), so that the
+# layout of every Eigen member of a public struct (Matrix6d in BatchEpoch, …) and Eigen's heap
+# allocation stay those of the portable build, of Debian's prebuilt Ceres and of a consumer
+# compiled without the flag: the libraries only need a CPU with this machine's instruction set.
+# Results may differ from the portable build's in the last digits (FMA, wider vectors).
+if(HAMILTON_NATIVE)
+  include(CheckCXXCompilerFlag)
+  check_cxx_compiler_flag(-march=native HAMILTON_HAS_MARCH_NATIVE)
+  if(NOT HAMILTON_HAS_MARCH_NATIVE)
+    message(FATAL_ERROR "HAMILTON_NATIVE=ON: ${CMAKE_CXX_COMPILER} does not accept -march=native")
+  endif()
+  add_compile_options(-march=native)
+  add_compile_definitions(EIGEN_MAX_ALIGN_BYTES=16)
 endif()
 
 find_package(FastFloat REQUIRED)
