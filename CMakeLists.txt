@@ -69,6 +69,13 @@ if(HAMILTON_NATIVE)
   endif()
   add_compile_options(-march=native)
   add_compile_definitions(EIGEN_MAX_ALIGN_BYTES=16)
+  # g++ 12 at -O3 reports -Warray-bounds on Eigen's AVX packet paths for small fixed-size vectors
+  # (a 4-double load from a Vector3d temporary on a branch that never runs for size 3): false
+  # positives inside Eigen, which -Werror would turn into a failed build. The portable build keeps
+  # the warning for hamilton's code.
+  if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+    target_compile_options(hamilton_warnings INTERFACE -Wno-array-bounds)
+  endif()
 endif()
 
 find_package(FastFloat REQUIRED)

@@ -4,7 +4,9 @@
 // hamilton::cli::fit_power_law), writes the log–log SVG with the project's plotting code
 // (app/plots.hpp, render_loglog_svg) and prints the exponents as a Markdown table.
 //
-// Usage: scaling_plot SCALING_CSV OUT_SVG
+// Usage: scaling_plot [--no-wall] SCALING_CSV OUT_SVG
+//   --no-wall  leave the wall-time panel out (for runs on a loaded machine at low priority, where
+//              wall time measures the load, not the program; CPU time and memory do not)
 // Rows whose measurements are empty (a failed run: scripts/scaling.sh leaves them empty and puts
 // the exit status last) are listed as failed and left out of the fits. A malformed file is an
 // error "FILE:LINE: what is wrong" with exit status 1; nothing is written then.
@@ -122,12 +124,18 @@ struct Quantity {
 }  // namespace
 
 int main(int argc, char** argv) {
-  if (argc != 3) {
-    std::fprintf(stderr, "usage: scaling_plot SCALING_CSV OUT_SVG\n");
+  std::vector<std::string> args(argv + 1, argv + argc);
+  bool wall = true;
+  if (!args.empty() && args.front() == "--no-wall") {
+    wall = false;
+    args.erase(args.begin());
+  }
+  if (args.size() != 2) {
+    std::fprintf(stderr, "usage: scaling_plot [--no-wall] SCALING_CSV OUT_SVG\n");
     return 2;
   }
   try {
-    const std::vector<Row> rows = read_rows(argv[1]);
+    const std::vector<Row> rows = read_rows(args[0]);
     std::vector<std::string> methods;
     for (const Row& r : rows) {
       if (std::find(methods.begin(), methods.end(), r.method) == methods.end()) methods.push_back(r.method);
@@ -141,6 +149,7 @@ int main(int argc, char** argv) {
     fig.panel_height = 220;
     fmt::print("| method | quantity | exponent | at the longest span | spans |\n|---|---|---|---|---|\n");
     for (const Quantity& q : quantities) {
+      if (!wall && q.field == &Row::wall_s) continue;
       Panel panel;
       panel.y_label = q.y_label;
       for (std::size_t m = 0; m < methods.size(); ++m) {
@@ -175,7 +184,7 @@ int main(int argc, char** argv) {
             f.y.push_back(fit->coefficient * std::pow(a, fit->exponent));
           }
           panel.lines.push_back(f);
-          fmt::print("| {} | {} | {:.2f} | {:.3g} {} | {} |\n", methods[m], q.name, fit->exponent, best.rbegin()->second,
+          fmt::print("| {} | {} | {:.2f} | {:.4g} {} | {} |\n", methods[m], q.name, fit->exponent, best.rbegin()->second,
                      q.scale == 1.0 ? "s" : "MB", fit->points);
         } else {
           fmt::print("| {} | {} | (fewer than two spans) | | {} |\n", methods[m], q.name, x.size());
@@ -188,7 +197,7 @@ int main(int argc, char** argv) {
         fmt::print("failed: {} at {:g} s (exit status {})\n", r.method, r.span_s, r.status.empty() ? "?" : r.status);
       }
     }
-    write_loglog_svg(argv[2], fig);
+    write_loglog_svg(args[1], fig);
   } catch (const std::exception& e) {
     std::fprintf(stderr, "scaling_plot: error: %s\n", e.what());
     return 1;
