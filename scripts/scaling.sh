@@ -16,6 +16,10 @@
 #   -t  where the temporary data go (default: $TMPDIR or /tmp)
 # Then: build-rel/bin/scaling_plot scaling.csv docs/scaling.svg  (fits the exponents, draws the plot)
 #
+# Wall time is what the targets are about, but on a shared machine (or under `nice -n 19` while
+# others build) it measures the wait for a core: compare cpu_s (user + sys) there, which load
+# does not inflate, and plot with `scaling_plot --no-wall`. Peak memory is unaffected by load.
+#
 # A run that fails (out of memory, time limit, error) is reported on stderr and written with
 # empty wall_s/cpu_s/max_rss_kb and its exit status in the last column, so that the CSV says it.
 set -euo pipefail
