@@ -61,7 +61,16 @@ endif()
 # allocation stay those of the portable build, of Debian's prebuilt Ceres and of a consumer
 # compiled without the flag: the libraries only need a CPU with this machine's instruction set.
 # Results may differ from the portable build's in the last digits (FMA, wider vectors).
+# Not safe with a prebuilt Ceres: Ceres and hamilton instantiate the same Eigen templates (GEMM,
+# SVD, …) and the linker keeps one copy of each, so AVX and SSE2 copies that size their work
+# buffers by their own packet width can end up mixed in one program (an ODR violation). With
+# Debian's libceres.a the native test_batch_solver aborts with a corrupted heap inside Eigen's
+# BDCSVD in ceres::Covariance's DENSE_SVD path (BatchSolver.CovarianceEqualsCeresCovariance*),
+# most likely for this reason. Use it only with a Ceres
+# built with the same -march=native (docs/bench-notes/bench-scale.md).
 if(HAMILTON_NATIVE)
+  message(WARNING "HAMILTON_NATIVE=ON: only safe with a Ceres (and any other Eigen-based library linked in) built "
+                  "with the same -march=native; with a prebuilt Ceres the program can corrupt memory (see CMakeLists.txt)")
   include(CheckCXXCompilerFlag)
   check_cxx_compiler_flag(-march=native HAMILTON_HAS_MARCH_NATIVE)
   if(NOT HAMILTON_HAS_MARCH_NATIVE)
