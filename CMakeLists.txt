@@ -16,6 +16,7 @@ option(HAMILTON_BUILD_CLI "Build the hamilton program" ON)
 option(HAMILTON_WERROR "Treat warnings in hamilton's own code as errors" OFF)
 option(HAMILTON_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(HAMILTON_FUZZ "Build only the libFuzzer targets (requires clang)" OFF)
+option(HAMILTON_NATIVE "Compile hamilton's own code for this machine's CPU (-march=native): faster, not portable" OFF)
 
 find_program(HAMILTON_CCACHE ccache)
 if(HAMILTON_CCACHE AND NOT CMAKE_CXX_COMPILER_LAUNCHER)
@@ -51,6 +52,39 @@ if(HAMILTON_SANITIZE)
   # uses plain malloc: a dynamic Eigen object allocated on one side and freed on the other then
   # corrupts the heap. glibc on LP64 does align to 16 bytes, so keep Eigen's normal choice.
   add_compile_definitions(EIGEN_MALLOC_ALREADY_ALIGNED=1)
+endif()
+
+# -march=native for every target of this build (libraries, program, tests, benchmarks), as a
+# directory option: it is not a usage requirement of the exported targets. Eigen's alignment is
+# pinned to the portable build's 16 bytes (-march=native with AVX would make it 32), so that the
+# layout of every Eigen member of a public struct (Matrix6d in BatchEpoch, …) and Eigen's heap
+# allocation stay those of the portable build, of Debian's prebuilt Ceres and of a consumer
+# compiled without the flag: the libraries only need a CPU with this machine's instruction set.
+# Results may differ from the portable build's in the last digits (FMA, wider vectors).
+# Not safe with a prebuilt Ceres: Ceres and hamilton instantiate the same Eigen templates (GEMM,
+# SVD, …) and the linker keeps one copy of each, so AVX and SSE2 copies that size their work
+# buffers by their own packet width can end up mixed in one program (an ODR violation). With
+# Debian's libceres.a the native test_batch_solver aborts with a corrupted heap inside Eigen's
+# BDCSVD in ceres::Covariance's DENSE_SVD path (BatchSolver.CovarianceEqualsCeresCovariance*),
+# most likely for this reason. Use it only with a Ceres
+# built with the same -march=native (docs/bench-notes/bench-scale.md).
+if(HAMILTON_NATIVE)
+  message(WARNING "HAMILTON_NATIVE=ON: only safe with a Ceres (and any other Eigen-based library linked in) built "
+                  "with the same -march=native; with a prebuilt Ceres the program can corrupt memory (see CMakeLists.txt)")
+  include(CheckCXXCompilerFlag)
+  check_cxx_compiler_flag(-march=native HAMILTON_HAS_MARCH_NATIVE)
+  if(NOT HAMILTON_HAS_MARCH_NATIVE)
+    message(FATAL_ERROR "HAMILTON_NATIVE=ON: ${CMAKE_CXX_COMPILER} does not accept -march=native")
+  endif()
+  add_compile_options(-march=native)
+  add_compile_definitions(EIGEN_MAX_ALIGN_BYTES=16)
+  # g++ 12 at -O3 reports -Warray-bounds on Eigen's AVX packet paths for small fixed-size vectors
+  # (a 4-double load from a Vector3d temporary on a branch that never runs for size 3): false
+  # positives inside Eigen, which -Werror would turn into a failed build. The portable build keeps
+  # the warning for hamilton's code.
+  if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+    target_compile_options(hamilton_warnings INTERFACE -Wno-array-bounds)
+  endif()
 endif()
 
 find_package(FastFloat REQUIRED)
