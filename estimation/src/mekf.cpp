@@ -63,8 +63,8 @@ void check_nonnegative(double v, const char* name) {
 struct UsableStar {
   std::size_t record = 0;  // index into the epoch's record list
   std::size_t tracker = 0;
-  StarObservation obs;     // sigma already defaulted from the tracker
-  Eigen::Vector3d b_B;     // measured line of sight in B
+  StarObservation obs;     // b_S, r_I and sigma (defaulted from the tracker); star_id is not copied
+  Eigen::Vector3d b_B;     // measured line of sight in B: filled by Group::quest_of_stars() only
 };
 
 struct QuestResult {
@@ -75,7 +75,62 @@ struct QuestResult {
   std::vector<bool> outlier;
 };
 
+// The stars of one exposure inside Mekf::Group::stars.
+struct ExposureStars {
+  std::size_t first = 0, count = 0;
+};
+
+// One tracker quaternion after validation: the measurement itself (for the update, through
+// tracker_attitude_residual) and its image in B (for an initialization from it).
+struct UsableAttitude {
+  std::size_t record = 0;  // index into the group's record list
+  TrackerAttitude m;       // q_I_S normalized, cov_S symmetrized
+  Quaternion q_meas_I_B = Quaternion::identity();     // q_I_S ⊗ q_B_S* with the current mounting
+  Eigen::Matrix3d R_B = Eigen::Matrix3d::Identity();  // cov_S rotated into B [rad²]
+};
+
+// At most this many processed queue entries are kept for reuse (one per exposure of a group).
+constexpr std::size_t kSparePending = 16;
+
 }  // namespace
+
+// The reused storage behind Mekf::Group and the queue (mekf.hpp, Mekf::Workspace).
+struct Mekf::Workspace {
+  std::vector<UsableStar> stars;
+  std::vector<ExposureStars> exposures;
+  std::vector<UsableAttitude> attitudes;
+  std::vector<std::size_t> accepted;  // update_with_stars: the accepted stars of one exposure
+  // Queue entries already processed, with their star vectors (and the stars' strings) still
+  // allocated: add_exposure() copies into them.
+  std::vector<Pending> spare;
+  // The plain star update: the trackers' mountings as rotation matrices R_B_S (to_rotation_matrix
+  // of params_.trackers[j].q_B_S), computed at first use.
+  std::vector<Eigen::Matrix3d> R_B_S;
+
+  Pending pending_for(const StarExposure& e) {
+    Pending p;
+    if (!spare.empty()) {
+      p = std::move(spare.back());
+      spare.pop_back();
+    }
+    p.t = e.t;
+    p.attitude.reset();
+    if (p.exposure) {
+      *p.exposure = e;  // copy-assignment reuses the vector's and the strings' storage
+    } else {
+      p.exposure = e;
+    }
+    return p;
+  }
+};
+
+Mekf::WorkspaceHandle::~WorkspaceHandle() { delete p_; }
+
+Mekf::Workspace& Mekf::WorkspaceHandle::get() {
+  if (!p_) p_ = new Workspace;
+  return *p_;
+}
+
 
 double MekfCoefficients::exposure_gate_for(std::size_t n_stars, double probability) const {
   if (n_stars < exposure_gate.size()) return exposure_gate[n_stars];
@@ -347,10 +402,7 @@ InputStatus Mekf::add_exposure(const StarExposure& exposure) {
     }
     return InputStatus::rejected;
   }
-  Pending p;
-  p.t = exposure.t;
-  p.exposure = exposure;
-  insert_in_time_order(queue_, std::move(p));
+  insert_in_time_order(queue_, workspace_.get().pending_for(exposure));
   return InputStatus::queued;
 }
 
@@ -400,13 +452,19 @@ void Mekf::process_queue_until(double t, const Eigen::Vector3d& omega_G) {
   while (!queue_.empty() && queue_.front().t <= t) {
     const double tg = queue_.front().t;
     auto end = std::find_if(queue_.begin(), queue_.end(), [tg](const Pending& p) { return p.t != tg; });
-    std::vector<Pending> group(std::make_move_iterator(queue_.begin()), std::make_move_iterator(end));
-    queue_.erase(queue_.begin(), end);
     // The measurement lies inside the interval of the sample that ends at t: that sample's mean
     // rate is the best (and, for mean-rate data, the only) knowledge of the motion up to it.
     if (tg > t_last_gyro_) propagate_to(tg, omega_G);
     flush_step();
-    process_group(group);
+    // In place: nothing in process_group() touches the queue. The entries are then recycled, so
+    // that the next exposures are copied into storage that exists already.
+    const auto n = static_cast<std::size_t>(end - queue_.begin());
+    process_group(std::span<const Pending>(queue_.data(), n));
+    std::vector<Pending>& spare = workspace_.get().spare;
+    for (auto it = queue_.begin(); it != end; ++it) {
+      if (spare.size() < kSparePending && it->exposure) spare.push_back(std::move(*it));
+    }
+    queue_.erase(queue_.begin(), end);
   }
 }
 
@@ -526,20 +584,6 @@ std::optional<QuestResult> quest_from_stars(const std::vector<UsableStar>& stars
 
 namespace {
 
-// The stars of one exposure inside Mekf::Group::stars.
-struct ExposureStars {
-  std::size_t first = 0, count = 0;
-};
-
-// One tracker quaternion after validation: the measurement itself (for the update, through
-// tracker_attitude_residual) and its image in B (for an initialization from it).
-struct UsableAttitude {
-  std::size_t record = 0;  // index into the group's record list
-  TrackerAttitude m;       // q_I_S normalized, cov_S symmetrized
-  Quaternion q_meas_I_B = Quaternion::identity();     // q_I_S ⊗ q_B_S* with the current mounting
-  Eigen::Matrix3d R_B = Eigen::Matrix3d::Identity();  // cov_S rotated into B [rad²]
-};
-
 // The χ²(3) gate of one tracker quaternion with innovation y (in S) and innovation covariance S:
 // the residual and NIS go into `rec`; false when the gate rejects it. `llt` holds the factor of S
 // for the gain. Shared by the plain and the calibrating update.
@@ -559,21 +603,34 @@ bool attitude_gate(bool gating, double gate, const Eigen::Vector3d& y, const Eig
 }  // namespace
 
 // The working data of process_group(): the group's measurements after validation, what has
-// happened to them so far, and the epoch being built.
+// happened to them so far, and the epoch being built. The vectors are the workspace's (cleared
+// here, their storage kept) and the epoch is built in place at the end of Mekf::epochs_; its
+// records are the group's records.
 struct Mekf::Group {
-  std::vector<MeasurementRecord> records;  // one per measurement, in input order
-  std::vector<UsableStar> stars;
-  std::vector<ExposureStars> exposures;    // only exposures with at least one usable star
-  std::vector<UsableAttitude> attitudes;
+  Group(Workspace& w, MekfEpoch& e)
+      : records(e.records), stars(w.stars), exposures(w.exposures), attitudes(w.attitudes), accepted(w.accepted),
+        epoch(e) {
+    records.clear();
+    stars.clear();
+    exposures.clear();
+    attitudes.clear();
+  }
+  std::vector<MeasurementRecord>& records;  // one per measurement, in input order
+  std::vector<UsableStar>& stars;
+  std::vector<ExposureStars>& exposures;    // only exposures with at least one usable star
+  std::vector<UsableAttitude>& attitudes;
+  std::vector<std::size_t>& accepted;       // scratch of update_with_stars
   std::size_t first_attitude_update = 0;   // tracker quaternions from here on are updates
   bool considered = false;                 // a measurement was tested against the estimate
   bool any_accepted = false;               // a measurement updated the estimate
-  MekfEpoch epoch;
+  MekfEpoch& epoch;
 
   // QUEST on all usable stars, computed at most once per group (it is not needed at most epochs).
   const std::optional<QuestResult>& quest_of_stars(const MekfParameters& params, const MekfCoefficients& coeffs,
                                                    const std::vector<StarTracker>& trackers) {
     if (!quest_tried) {
+      // The lines of sight in B, needed only here (validation leaves them out).
+      for (UsableStar& s : stars) s.b_B = rotate(trackers[s.tracker].q_B_S, s.obs.b_S);
       quest_solution = quest_from_stars(stars, params, coeffs, trackers);
       quest_tried = true;
     }
@@ -608,8 +665,19 @@ struct Mekf::Group {
   bool quest_tried = false;
 };
 
-void Mekf::process_group(const std::vector<Pending>& group) {
-  Group g = validate_group(group);
+void Mekf::process_group(std::span<const Pending> group) {
+  // The epoch is built where it will be kept; a group that ends without one takes it back (also
+  // if anything below throws, so that no half-built epoch is left behind).
+  struct EpochSlot {
+    std::vector<MekfEpoch>& epochs;
+    bool keep = false;
+    ~EpochSlot() {
+      if (!keep) epochs.pop_back();
+    }
+  } slot{epochs_};
+  MekfEpoch& epoch = epochs_.emplace_back();
+  Group g(workspace_.get(), epoch);
+  validate_group(group, g);
   if (g.stars.empty() && g.attitudes.empty()) {
     for (MeasurementRecord& r : g.records) log_rejection(std::move(r), nullptr);
     return;
@@ -633,13 +701,16 @@ void Mekf::process_group(const std::vector<Pending>& group) {
   update_with_attitudes(g);
   reinitialize_if_diverged(g);
   emit_measurement_epoch(g);
+  slot.keep = true;
 }
 
-Mekf::Group Mekf::validate_group(const std::vector<Pending>& group) const {
+void Mekf::validate_group(std::span<const Pending> group, Group& g) const {
   const double t = state_.t;
-  Group g;
   g.epoch.kind = MekfEpoch::Kind::measurement;
   g.epoch.t = t;
+  std::size_t n_records = 0;
+  for (const Pending& p : group) n_records += p.exposure ? p.exposure->stars.size() : 1;
+  g.records.reserve(n_records);
   for (const Pending& p : group) {
     if (p.exposure) {
       const StarExposure& e = *p.exposure;
@@ -647,7 +718,7 @@ Mekf::Group Mekf::validate_group(const std::vector<Pending>& group) const {
       ExposureStars range{g.stars.size(), 0};
       for (std::size_t i = 0; i < e.stars.size(); ++i) {
         const StarObservation& o = e.stars[i];
-        MeasurementRecord rec;
+        MeasurementRecord& rec = g.records.emplace_back();
         rec.t = t;
         rec.tracker = e.tracker;
         rec.index = i;
@@ -658,16 +729,14 @@ Mekf::Group Mekf::validate_group(const std::vector<Pending>& group) const {
                         sigma > 0.0;
         rec.verdict = ok ? Verdict::accepted : Verdict::rejected_invalid;
         if (ok) {
-          UsableStar s;
-          s.record = g.records.size();
+          UsableStar& s = g.stars.emplace_back();
+          s.record = g.records.size() - 1;
           s.tracker = e.tracker;
-          s.obs = o;
+          s.obs.b_S = o.b_S;
+          s.obs.r_I = o.r_I;
           s.obs.sigma = sigma;
-          s.b_B = rotate(quest_trackers()[e.tracker].q_B_S, o.b_S);
-          g.stars.push_back(std::move(s));
           ++range.count;
         }
-        g.records.push_back(std::move(rec));
       }
       if (range.count > 0) g.exposures.push_back(range);
     } else {
@@ -694,7 +763,6 @@ Mekf::Group Mekf::validate_group(const std::vector<Pending>& group) const {
       g.records.push_back(std::move(rec));
     }
   }
-  return g;
 }
 
 bool Mekf::initialize_from_group(Group& g) {
@@ -785,10 +853,34 @@ void Mekf::reinitialize_if_uncertain(Group& g) {
   g.drop_stars();
 }
 
+namespace {
+
+// star_residual (models.hpp) with the mounting's rotation matrix given instead of computed per
+// star, and b_B = transform(q_I_B, r_I) formed once: the same expressions on the same values, so
+// the same bits (tests/estimation/test_mekf_fast_path.cpp checks it).
+StarResidual star_residual_with_mounting(const Quaternion& q_I_B, const Quaternion& q_B_S, const Eigen::Matrix3d& R_B_S,
+                                         const StarObservation& obs) {
+  const Eigen::Vector3d b_B = transform(q_I_B, obs.r_I);
+  const Eigen::Vector3d b_pred_S = transform(q_B_S, b_B);
+  const Eigen::Matrix<double, 3, 2> T = tangent_basis(obs.b_S);
+  StarResidual out;
+  out.y = T.transpose() * (obs.b_S - b_pred_S);
+  out.H = T.transpose() * R_B_S.transpose() * skew(b_B);
+  out.sigma = obs.sigma;
+  return out;
+}
+
+}  // namespace
+
 void Mekf::update_with_stars(Group& g) {
   if (calibrating_) {
     update_with_stars_calibrated(g);
     return;
+  }
+  Workspace& w = workspace_.get();
+  if (w.R_B_S.size() != params_.trackers.size()) {
+    w.R_B_S.clear();
+    for (const StarTracker& tr : params_.trackers) w.R_B_S.push_back(to_rotation_matrix(tr.q_B_S));
   }
   // Sequential update of each exposure on a tentative copy, so that the exposure gate can undo it.
   for (const ExposureStars& ex : g.exposures) {
@@ -796,11 +888,12 @@ void Mekf::update_with_stars(Group& g) {
     Eigen::Vector3d b = state_.bias_B;
     Matrix6d P = state_.P;
     double nis_sum = 0.0;
-    std::vector<std::size_t> accepted;
+    std::vector<std::size_t>& accepted = g.accepted;
+    accepted.clear();
     for (std::size_t k = ex.first; k < ex.first + ex.count; ++k) {
       const UsableStar& s = g.stars[k];
       MeasurementRecord& rec = g.records[s.record];
-      const StarResidual r = star_residual(q, params_.trackers[s.tracker].q_B_S, s.obs);
+      const StarResidual r = star_residual_with_mounting(q, params_.trackers[s.tracker].q_B_S, w.R_B_S[s.tracker], s.obs);
       const double var = s.obs.sigma * s.obs.sigma;
       // H₆ = [H 0] (stars do not see the bias), so P H₆ᵀ needs only the attitude columns of P.
       const Eigen::Matrix<double, 6, 2> PHt = P.leftCols<3>() * r.H.transpose();
@@ -911,8 +1004,10 @@ void Mekf::emit_measurement_epoch(Group& g) {
     state_.Phi_xc_since_epoch.setZero();
     refresh_calibration();
   }
-  for (MeasurementRecord& r : g.records) log_rejection(std::move(r), &g.epoch.records);
-  epochs_.push_back(std::move(g.epoch));
+  // The records are the epoch's already (Group); the rejections among them are also logged.
+  for (const MeasurementRecord& r : g.records) {
+    if (r.verdict != Verdict::accepted && r.verdict != Verdict::used_for_initialization) rejections_.push_back(r);
+  }
 }
 
 // ---------------------------------------------------------------------------------------------

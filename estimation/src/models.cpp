@@ -95,8 +95,8 @@ StarResidual star_residual(const Quaternion& q_I_B, const Quaternion& q_B_S, con
   const Eigen::Matrix<double, 3, 2> T = tangent_basis(obs.b_S);
   StarResidual out;
   out.y = T.transpose() * (obs.b_S - b_pred_S);
-  // ∂b_pred_S/∂δθ = R_S_B [b_B]×, with J_transform_dtheta(q_I_B, r_I) = [b_B]×.
-  out.H = T.transpose() * to_rotation_matrix(q_B_S).transpose() * J_transform_dtheta(q_I_B, obs.r_I);
+  // ∂b_pred_S/∂δθ = R_S_B [b_B]× (J_transform_dtheta(q_I_B, r_I) = [b_B]×, from b_B above).
+  out.H = T.transpose() * to_rotation_matrix(q_B_S).transpose() * skew(b_B);
   out.sigma = obs.sigma;
   return out;
 }

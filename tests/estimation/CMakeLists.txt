@@ -9,6 +9,7 @@ hamilton_add_test(test_batch_manifold test_batch_manifold.cpp LIBS hamilton_batc
 hamilton_add_test(test_preintegration test_preintegration.cpp LIBS hamilton_batch_internal GTest::gmock)
 hamilton_add_test(test_batch_residuals test_batch_residuals.cpp LIBS hamilton_batch_internal GTest::gmock)
 hamilton_add_test(test_mekf test_mekf.cpp LIBS hamilton::estimation)
+hamilton_add_test(test_mekf_fast_path test_mekf_fast_path.cpp LIBS hamilton::estimation)
 hamilton_add_test(test_smoother test_smoother.cpp LIBS hamilton::estimation)
 hamilton_add_test(test_mekf_calibration test_mekf_calibration.cpp LIBS hamilton::estimation)
 hamilton_add_test(test_batch_solver test_batch_solver.cpp LIBS hamilton_batch_internal)

@@ -69,6 +69,7 @@
 #include <span>
 #include <stdexcept>
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace hamilton {
@@ -344,12 +345,12 @@ class Mekf {
   // on the Group (defined in mekf.cpp: the records, the usable stars and tracker quaternions, the
   // epoch being built, and QUEST on the group's stars, computed at most once).
   struct Group;
-  void process_group(const std::vector<Pending>& group);
+  void process_group(std::span<const Pending> group);
   /// Validation: gives every measurement a MeasurementRecord, in input order (verdict accepted or
   /// rejected_invalid), and collects the usable stars (rotated into B, σ defaulted from their
   /// tracker) and tracker quaternions (in B, with the noise covariance rotated into B). Changes no
-  /// state. Precondition: state_.t is the group's time.
-  Group validate_group(const std::vector<Pending>& group) const;
+  /// state. Precondition: state_.t is the group's time; g is empty.
+  void validate_group(std::span<const Pending> group, Group& g) const;
   /// First initialization, for a filter that is not initialized: from QUEST on the group's stars,
   /// else from the first usable tracker quaternion (the others are then updates). Sets the
   /// attitude, bias 0, P (attitude block from the measurement, bias block bias_sigma² I) and the
@@ -417,6 +418,29 @@ class Mekf {
   Eigen::VectorXd cal_prior_sigma_;
   std::vector<StarTracker> trackers_cal_;  // trackers with the mountings q_B_S ⊗ Exp(δ̂_S)
   Eigen::MatrixXd cal_scratch_;            // 6×n, propagation workspace
+
+  // Working storage of the measurement path (mekf.cpp: the group's usable stars and their
+  // precomputed terms, recycled queue entries), kept between calls so that a measurement epoch
+  // allocates nothing but its output. It holds no state: a copy of the filter starts with an
+  // empty one, and it is created at first use.
+  struct Workspace;
+  class WorkspaceHandle {
+   public:
+    WorkspaceHandle() = default;
+    WorkspaceHandle(const WorkspaceHandle&) {}
+    WorkspaceHandle(WorkspaceHandle&& other) noexcept : p_(std::exchange(other.p_, nullptr)) {}
+    WorkspaceHandle& operator=(const WorkspaceHandle&) { return *this; }
+    WorkspaceHandle& operator=(WorkspaceHandle&& other) noexcept {
+      std::swap(p_, other.p_);
+      return *this;
+    }
+    ~WorkspaceHandle();
+    Workspace& get();
+
+   private:
+    Workspace* p_ = nullptr;
+  };
+  WorkspaceHandle workspace_;
 };
 
 }  // namespace hamilton
