@@ -25,6 +25,13 @@ constexpr double kUnitTolerance = 1e-6;
 bool finite3(const Eigen::Vector3d& v) { return v.allFinite(); }
 
 bool is_unit_vector(const Eigen::Vector3d& v) {
+  // |‖v‖ − 1| ≤ tol without the square root for every vector that is clearly inside or outside
+  // (‖v‖² against (1 ± tol)² with a margin far above its rounding); the exact test decides the
+  // rest, so the verdict is always the exact test's. NaN and ±inf fail both comparisons.
+  constexpr double lo = (1.0 - kUnitTolerance) * (1.0 - kUnitTolerance) + 1e-12;
+  constexpr double hi = (1.0 + kUnitTolerance) * (1.0 + kUnitTolerance) - 1e-12;
+  const double n2 = v.squaredNorm();
+  if (n2 >= lo && n2 <= hi) return true;
   return finite3(v) && std::abs(v.norm() - 1.0) <= kUnitTolerance;
 }
 
@@ -61,6 +68,8 @@ void check_nonnegative(double v, const char* name) {
 
 // One star after validation, ready for the update and for QUEST.
 struct UsableStar {
+  // User-provided, so that emplace_back() does not zero the whole object before the initializers.
+  UsableStar() {}
   std::size_t record = 0;  // index into the epoch's record list
   std::size_t tracker = 0;
   StarObservation obs;     // b_S, r_I and sigma (defaulted from the tracker); star_id is not copied
@@ -718,7 +727,8 @@ void Mekf::validate_group(std::span<const Pending> group, Group& g) const {
       ExposureStars range{g.stars.size(), 0};
       for (std::size_t i = 0; i < e.stars.size(); ++i) {
         const StarObservation& o = e.stars[i];
-        MeasurementRecord& rec = g.records.emplace_back();
+        // A local and a move, not emplace_back(): value-initialization would zero the record first.
+        MeasurementRecord rec;
         rec.t = t;
         rec.tracker = e.tracker;
         rec.index = i;
@@ -730,13 +740,14 @@ void Mekf::validate_group(std::span<const Pending> group, Group& g) const {
         rec.verdict = ok ? Verdict::accepted : Verdict::rejected_invalid;
         if (ok) {
           UsableStar& s = g.stars.emplace_back();
-          s.record = g.records.size() - 1;
+          s.record = g.records.size();
           s.tracker = e.tracker;
           s.obs.b_S = o.b_S;
           s.obs.r_I = o.r_I;
           s.obs.sigma = sigma;
           ++range.count;
         }
+        g.records.push_back(std::move(rec));
       }
       if (range.count > 0) g.exposures.push_back(range);
     } else {
@@ -913,8 +924,11 @@ void Mekf::update_with_stars(Group& g) {
       // 6×6 products: L P = P − K (P H₆ᵀ)ᵀ (P symmetric), then (L P) Lᵀ = L P − (L P H₆ᵀ) Kᵀ.
       const Matrix6d LP = P - K * PHt.transpose();
       const Eigen::Matrix<double, 6, 2> LPHt = LP.leftCols<3>() * r.H.transpose();
-      P = LP - LPHt * K.transpose() + var * K * K.transpose();
-      symmetrize(P);
+      const Matrix6d N = LP - LPHt * K.transpose() + var * K * K.transpose();
+      // symmetrize(N) into P, each pair once: N(i, j) + N(j, i) is the same sum in either order.
+      for (int j = 0; j < 6; ++j) {
+        for (int i = j; i < 6; ++i) P(i, j) = P(j, i) = 0.5 * (N(i, j) + N(j, i));
+      }
       // Reset: the correction moves into the nominal state, so the next star is linearized at
       // the improved attitude.
       q = boxplus(q, Eigen::Vector3d(dx.head<3>()));

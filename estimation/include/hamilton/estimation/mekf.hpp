@@ -237,6 +237,9 @@ struct MekfEpochCalibration {
 /// error-state transition from the previous measurement epoch are included: the RTS smoother
 /// needs exactly these.
 struct MekfEpoch {
+  // User-provided (not = default), so that the filter's emplace_back() does not zero the whole
+  // epoch before the member initializers run (a measurable part of a measurement epoch's cost).
+  MekfEpoch() {}
   enum class Kind { measurement, gyro };
   Kind kind = Kind::measurement;
   double t = 0.0;                                     ///< [s]
