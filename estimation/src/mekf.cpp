@@ -683,8 +683,9 @@ void Mekf::process_group(std::span<const Pending> group) {
     ~EpochSlot() {
       if (!keep) epochs.pop_back();
     }
-  } slot{epochs_};
+  };
   MekfEpoch& epoch = epochs_.emplace_back();
+  EpochSlot slot{epochs_};
   Group g(workspace_.get(), epoch);
   validate_group(group, g);
   if (g.stars.empty() && g.attitudes.empty()) {
