@@ -22,6 +22,7 @@
 #include <map>
 #include <memory>
 #include <optional>
+#include <thread>
 #include <tuple>
 #include <utility>
 
@@ -548,19 +549,35 @@ EstimateResult run_batch(const io::DatasetInfo& info, const FilterInputs& in, co
   }
   // The first pass, unless the caller's screening already made it on these inputs.
   RecordScan scan = given_scan ? *given_scan : scan_record(info, in, options, progress);
+  // Two windows at a time on a machine with two cores or more (each on its own thread, with results
+  // that do not depend on it: batch::WindowedBatch::solve_next). The memory is then that of two
+  // windows' problems. One window keeps one thread, so that its result never depends on Ceres'
+  // threaded evaluation.
+  if (o.num_threads == 1 && batch::batch_windows(scan.t_first, scan.t_last, o).size() > 1) {
+    o.num_threads = std::clamp(static_cast<int>(std::thread::hardware_concurrency()), 1, 2);
+  }
   batch::WindowedBatch solver(info.gyro, info.trackers, o, scan.t_first, scan.t_last);
   const std::vector<batch::BatchWindow>& windows = solver.windows();
   EstimateResult result;
   WindowReader data(info, in, options, scan);
   ChunkWriter writer(info, options, sink, result, o.bias_model, o.bias_segment_seconds);
-  for (std::size_t w = 0; w < windows.size(); ++w) {
-    data.read_to(windows[w].end);
-    solver.solve_next(data.gyro(), data.exposures(), data.attitudes());
+  const std::size_t group = static_cast<std::size_t>(std::max(1, o.num_threads));
+  for (std::size_t w = 0; w < windows.size();) {
+    const std::size_t n = std::min(group, windows.size() - w);
+    data.read_to(windows[w + n - 1].end);
+    if (n == 1) {
+      solver.solve_next(data.gyro(), data.exposures(), data.attitudes());
+    } else {
+      const std::vector<batch::WindowedBatch::WindowData> inputs(
+          n, batch::WindowedBatch::WindowData{data.gyro(), data.exposures(), data.attitudes()});
+      solver.solve_next(inputs);
+    }
+    w += n;
     if (o.calibration.any()) writer.set_calibration(solver.summary().calibration);
-    const double until = w + 1 < windows.size() ? windows[w + 1].start : std::numeric_limits<double>::infinity();
-    if (w + 1 == windows.size()) data.read_all();
+    const double until = w < windows.size() ? windows[w].start : std::numeric_limits<double>::infinity();
+    if (w == windows.size()) data.read_all();
     writer.write(solver.take_final(), until, data);
-    if (w + 1 < windows.size()) data.forget_before(until, writer.gyro_needed_from(until));
+    if (w < windows.size()) data.forget_before(until, writer.gyro_needed_from(until));
   }
   if (writer.epochs() == 0) throw std::invalid_argument("the batch produced no estimate");
   const batch::BatchResult r = solver.summary();

@@ -6,6 +6,7 @@
 #include <hamilton/core/manifold.hpp>
 #include "batch/preintegration.hpp"
 #include <hamilton/estimation/mekf.hpp>
+#include <hamilton/estimation/smoother.hpp>
 #include <hamilton/estimation/wahba.hpp>
 
 #include <Eigen/Cholesky>
@@ -14,10 +15,13 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <exception>
 #include <iterator>
+#include <mutex>
 #include <optional>
 #include <sstream>
 #include <string>
+#include <thread>
 #include <utility>
 
 namespace hamilton::batch {
@@ -51,7 +55,9 @@ void validate_options_impl(const BatchOptions& o) {
     fail("bias_segment_seconds applies to the random-walk bias model only");
   }
   if (o.initial_attitude) {
-    if (o.initialization != Initialization::mekf) fail("initial_attitude needs Initialization::mekf");
+    if (o.initialization == Initialization::quest_chain) {
+      fail("initial_attitude needs Initialization::smoother or Initialization::mekf");
+    }
     if (!o.initial_attitude->q_I_B.is_unit(1e-9)) fail("initial_attitude.q_I_B must be a unit quaternion");
     const Eigen::Matrix3d& P = o.initial_attitude->P_att;
     if (!P.allFinite() || !P.isApprox(P.transpose(), 1e-9) || Eigen::LLT<Eigen::Matrix3d>(P).info() != Eigen::Success) {
@@ -60,6 +66,7 @@ void validate_options_impl(const BatchOptions& o) {
   }
   if (!finite_positive(o.repreintegration_threshold)) fail("repreintegration_threshold must be finite and > 0");
   if (!finite_positive(o.function_tolerance)) fail("function_tolerance must be finite and > 0");
+  if (!(std::isfinite(o.step_tolerance) && o.step_tolerance >= 0.0)) fail("step_tolerance must be finite and >= 0");
   if (!finite_positive(o.default_bias_sigma)) fail("default_bias_sigma must be finite and > 0");
   if (o.calibration.any() && o.window_seconds != 0.0) {
     fail("calibration estimates constants shared by all the data: it needs one window (window_seconds = 0)");
@@ -282,23 +289,38 @@ InitialGuess initialize(const GyroModel& gyro, std::span<const StarTracker> trac
   const std::size_t N = data.t.size();
   std::vector<std::optional<Quaternion>> q(N);
   std::vector<std::optional<Eigen::Vector3d>> b(N);
+  InitialGuess out;
 
-  if (options.initialization == Initialization::mekf) {
+  if (options.initialization == Initialization::mekf || options.initialization == Initialization::smoother) {
+    const bool smooth = options.initialization == Initialization::smoother;
     MekfParameters p;
     p.gyro = gyro;
     p.gyro.bias_sigma = bias_sigma;
     p.trackers.assign(trackers.begin(), trackers.end());
     Mekf filter(p);
     if (prior) filter.initialize(data.t.front(), prior->q_I_B, prior->P_att);
+    // The smoother keeps the filter's measurement epochs (about 1 KB each) for its backward pass.
+    RtsSmoother smoother(gyro);
     std::size_t ie = 0, ia = 0;
     std::size_t k = 0;
+    out.P.assign(N, Matrix6d::Zero());
+    out.has_P.assign(N, 0);
+    const auto take = [&](double t, const Quaternion& q_I_B, const Eigen::Vector3d& bias_B, const Matrix6d& P) {
+      while (k < N && data.t[k] < t) ++k;
+      if (k < N && data.t[k] == t) {
+        q[k] = q_I_B;
+        b[k] = bias_B;
+        out.P[k] = P;
+        out.has_P[k] = 1;
+      }
+    };
     auto drain = [&]() {
       for (const MekfEpoch& e : filter.take_epochs()) {
         if (e.kind != MekfEpoch::Kind::measurement) continue;
-        while (k < N && data.t[k] < e.t) ++k;
-        if (k < N && data.t[k] == e.t) {
-          q[k] = e.q_I_B;
-          b[k] = e.bias_B;
+        if (smooth) {
+          smoother.add(e);
+        } else {
+          take(e.t, e.q_I_B, e.bias_B, e.P);
         }
       }
     };
@@ -312,6 +334,9 @@ InitialGuess initialize(const GyroModel& gyro, std::span<const StarTracker> trac
     while (ia < attitudes.size()) filter.add_attitude(*attitudes[ia++]);
     filter.finish();
     drain();
+    if (smooth) {
+      for (const SmoothedEpoch& e : smoother.smooth()) take(e.t, e.q_I_B, e.bias_B, e.P);
+    }
   } else {
     for (std::size_t k = 0; k < N; ++k) {
       std::vector<VectorPair> pairs;
@@ -334,7 +359,6 @@ InitialGuess initialize(const GyroModel& gyro, std::span<const StarTracker> trac
 
   // Bias: the last known value before each epoch (the first known one before it), else the prior
   // mean (zero).
-  InitialGuess out;
   std::vector<Eigen::Vector3d> bias(N, Eigen::Vector3d::Zero());
   {
     const auto first_known = std::find_if(b.begin(), b.end(), [](const auto& x) { return x.has_value(); });
@@ -415,6 +439,7 @@ struct WindowedBatch::Impl {
     std::size_t w = 0;
     BatchResult r;
     std::vector<double> t;  // the window's epoch times
+    std::vector<EditRecord> invalid;  // its unusable stars that it makes final (moved to pending)
   };
 
   GyroModel gyro;
@@ -536,28 +561,128 @@ struct WindowedBatch::Impl {
     std::erase_if(retained, [&](const Solved& s) { return windows[s.w].end < until; });
   }
 
+  // One window's input, filtered to the window and sorted.
+  struct Input {
+    std::size_t w = 0;
+    std::span<const GyroSample> samples;
+    std::vector<const StarExposure*> part;
+    std::vector<const TrackerAttitude*> apart;
+  };
+  Input select(std::size_t w, std::span<const GyroSample> samples, std::span<const StarExposure* const> given,
+               std::span<const TrackerAttitude* const> given_attitudes) const {
+    const BatchWindow win = windows[w];
+    Input in;
+    in.w = w;
+    in.samples = samples;
+    for (const StarExposure* e : given) {
+      if (e->t >= win.start && e->t <= win.end) in.part.push_back(e);
+    }
+    std::stable_sort(in.part.begin(), in.part.end(), [](const auto* a, const auto* b) { return a->t < b->t; });
+    for (const TrackerAttitude* a : given_attitudes) {
+      if (a->t >= win.start && a->t <= win.end) in.apart.push_back(a);
+    }
+    std::stable_sort(in.apart.begin(), in.apart.end(), [](const auto* a, const auto* b) { return a->t < b->t; });
+    return in;
+  }
+  double until_of(std::size_t w) const { return w + 1 < windows.size() ? windows[w + 1].start : HUGE_VAL; }
+
   void solve(std::span<const GyroSample> samples, std::span<const StarExposure* const> given,
              std::span<const TrackerAttitude* const> given_attitudes) {
     if (next >= windows.size()) fail("solve_next: every window has been solved");
     const std::size_t w = next++;
-    const BatchWindow win = windows[w];
-    const double until = w + 1 < windows.size() ? windows[w + 1].start : HUGE_VAL;
-    std::vector<const StarExposure*> part;
-    for (const StarExposure* e : given) {
-      if (e->t >= win.start && e->t <= win.end) part.push_back(e);
+    const Input in = select(w, samples, given, given_attitudes);
+    std::optional<Solved> solved;
+    if (!in.part.empty() || !in.apart.empty()) solved = compute(in, options);
+    accept(std::move(solved), until_of(w));
+  }
+
+  // Several consecutive windows at once, up to options.num_threads at a time, each window's solve
+  // on one thread with one Ceres thread: the same computation as one after the other, so the
+  // results do not depend on the threads. The results are taken in window order.
+  void solve_group(const std::vector<Input>& inputs) {
+    if (inputs.size() == 1) {
+      std::optional<Solved> solved;
+      if (!inputs[0].part.empty() || !inputs[0].apart.empty()) solved = compute(inputs[0], options);
+      accept(std::move(solved), until_of(inputs[0].w));
+      return;
     }
-    std::stable_sort(part.begin(), part.end(), [](const auto* a, const auto* b) { return a->t < b->t; });
-    std::vector<const TrackerAttitude*> apart;
-    for (const TrackerAttitude* a : given_attitudes) {
-      if (a->t >= win.start && a->t <= win.end) apart.push_back(a);
+    BatchOptions one = options;
+    one.num_threads = 1;
+    std::mutex progress_mutex;
+    if (options.progress) {
+      one.progress = [this, &progress_mutex](const BatchProgress& p) {
+        const std::lock_guard<std::mutex> lock(progress_mutex);
+        options.progress(p);
+      };
     }
-    std::stable_sort(apart.begin(), apart.end(), [](const auto* a, const auto* b) { return a->t < b->t; });
-    if (!part.empty() || !apart.empty()) solve_window_data(w, samples, part, apart, until);
+    std::vector<std::optional<Solved>> out(inputs.size());
+    std::vector<std::exception_ptr> errors(inputs.size());
+    const auto run = [&](std::size_t i) {
+      try {
+        if (!inputs[i].part.empty() || !inputs[i].apart.empty()) out[i] = compute(inputs[i], one);
+      } catch (...) {
+        errors[i] = std::current_exception();
+      }
+    };
+    const std::size_t threads = std::max<std::size_t>(1, static_cast<std::size_t>(options.num_threads));
+    for (std::size_t begin = 0; begin < inputs.size(); begin += threads) {
+      const std::size_t end = std::min(inputs.size(), begin + threads);
+      std::vector<std::thread> workers;
+      for (std::size_t i = begin + 1; i < end; ++i) workers.emplace_back(run, i);
+      run(begin);
+      for (std::thread& t : workers) t.join();
+    }
+    for (const std::exception_ptr& e : errors) {
+      if (e) std::rethrow_exception(e);
+    }
+    for (std::size_t i = 0; i < inputs.size(); ++i) accept(std::move(out[i]), until_of(inputs[i].w));
+  }
+
+  // Makes a solved window's results part of the whole (in window order), then the estimates before
+  // `until` final.
+  void accept(std::optional<Solved> solved, double until) {
+    if (solved) {
+      for (EditRecord& r : solved->invalid) pending.edits.push_back(std::move(r));
+      solved->invalid.clear();
+      const BatchResult& o = solved->r;
+      ++stats.windows;
+      stats.iterations += o.iterations;
+      stats.passes += o.passes;
+      stats.repreintegrations += o.repreintegrations;
+      stats.final_cost += o.final_cost;
+      stats.final_step = std::max(stats.final_step, o.final_step);
+      stats.stars_used += o.stars_used;
+      rms_sum += o.star_rms * o.star_rms * static_cast<double>(o.stars_used);
+      used_total += o.stars_used;
+      stats.attitudes_used += o.attitudes_used;
+      attitude_rms_sum += o.attitude_rms * o.attitude_rms * static_cast<double>(o.attitudes_used);
+      attitudes_total += o.attitudes_used;
+      if (!o.converged) {
+        stats.converged = false;
+        stats.termination = o.termination;
+      } else if (stats.converged) {
+        stats.termination = o.termination;
+      }
+      stats.timings.initialization += o.timings.initialization;
+      stats.timings.assembly += o.timings.assembly;
+      stats.timings.solve += o.timings.solve;
+      stats.timings.covariance += o.timings.covariance;
+      if (o.calibration) stats.calibration = o.calibration;  // one window when calibrating
+      retained.push_back(std::move(*solved));
+    }
     finalize(until);
   }
 
-  void solve_window_data(std::size_t w, std::span<const GyroSample> samples, const std::vector<const StarExposure*>& part,
-                         const std::vector<const TrackerAttitude*>& apart, double until) {
+  // Solves one window (a pure function of its input and the configuration: safe to run for
+  // several windows at once). `opt` is `options`, or its copy for a group.
+  Solved compute(const Input& in, const BatchOptions& opt) const {
+    const std::size_t w = in.w;
+    const std::vector<const StarExposure*>& part = in.part;
+    const std::vector<const TrackerAttitude*>& apart = in.apart;
+    const std::span<const GyroSample> samples = in.samples;
+    const double until = until_of(w);
+    // What finalize() has made final before this window: everything before its start.
+    const double from = w == 0 ? -HUGE_VAL : windows[w].start;
     double t_min = HUGE_VAL, t_max = -HUGE_VAL;
     if (!part.empty()) {
       t_min = part.front()->t;
@@ -568,9 +693,10 @@ struct WindowedBatch::Impl {
       t_max = std::max(t_max, apart.back()->t);
     }
     validate_samples(samples, t_min, t_max);
+    Solved solved;
     // Unusable stars are reported once, by the window that makes their time final.
     for (const StarExposure* e : part) {
-      if (!(e->t >= final_until && e->t < until)) continue;
+      if (!(e->t >= from && e->t < until)) continue;
       for (std::size_t i = 0; i < e->stars.size(); ++i) {
         StarObservation s = e->stars[i];
         if (s.sigma == 0.0) s.sigma = trackers[e->tracker].sigma;
@@ -581,54 +707,39 @@ struct WindowedBatch::Impl {
         r.index = i;
         r.star_id = s.star_id;
         r.reason = EditReason::invalid;
-        pending.edits.push_back(std::move(r));
+        solved.invalid.push_back(std::move(r));
       }
     }
-    detail::PreparedData data = prepare(part, apart, trackers, gyro, samples, options);
-    assign_bias_blocks(data, options, t_first);
+    detail::PreparedData data = prepare(part, apart, trackers, gyro, samples, opt);
+    assign_bias_blocks(data, opt, t_first);
     const std::span<const GyroSample> range = sample_range(samples, data.t.front(), data.t.back());
-    if (options.progress) {
+    if (opt.progress) {
       BatchProgress p;
       p.stage = BatchProgress::Stage::initialization;
       p.window = w;
       p.windows = windows.size();
-      options.progress(p);
+      opt.progress(p);
     }
     const auto ti = Clock::now();
-    const AttitudePrior* prior = w == 0 && options.initial_attitude ? &*options.initial_attitude : nullptr;
-    detail::InitialGuess guess =
-        detail::initialize(gyro, trackers, range, part, apart, data, options, bias_sigma, prior);
-    stats.timings.initialization += std::chrono::duration<double>(Clock::now() - ti).count();
+    const AttitudePrior* prior = w == 0 && opt.initial_attitude ? &*opt.initial_attitude : nullptr;
+    detail::InitialGuess guess = detail::initialize(gyro, trackers, range, part, apart, data, opt, bias_sigma, prior);
+    solved.r.timings.initialization += std::chrono::duration<double>(Clock::now() - ti).count();
 
-    Solved solved;
     solved.w = w;
-    solved.r.bias_model = options.bias_model;
-    solved.r.bias_segment_seconds = options.bias_segment_seconds;
-    detail::solve_window(gyro, range, data, std::move(guess), options, bias_sigma, w, windows.size(), solved.r);
-    solved.t = std::move(data.t);
-    const BatchResult& o = solved.r;
-    ++stats.windows;
-    stats.iterations += o.iterations;
-    stats.passes += o.passes;
-    stats.repreintegrations += o.repreintegrations;
-    stats.final_cost += o.final_cost;
-    stats.stars_used += o.stars_used;
-    rms_sum += o.star_rms * o.star_rms * static_cast<double>(o.stars_used);
-    used_total += o.stars_used;
-    stats.attitudes_used += o.attitudes_used;
-    attitude_rms_sum += o.attitude_rms * o.attitude_rms * static_cast<double>(o.attitudes_used);
-    attitudes_total += o.attitudes_used;
-    if (!o.converged) {
-      stats.converged = false;
-      stats.termination = o.termination;
-    } else if (stats.converged) {
-      stats.termination = o.termination;
+    solved.r.bias_model = opt.bias_model;
+    solved.r.bias_segment_seconds = opt.bias_segment_seconds;
+    // Ceres' own threads only for a problem of one window (its threaded evaluation sums the cost in
+    // an order that depends on the scheduling).
+    BatchOptions single;
+    const BatchOptions* use = &opt;
+    if (windows.size() > 1 && opt.num_threads > 1) {
+      single = opt;
+      single.num_threads = 1;
+      use = &single;
     }
-    stats.timings.assembly += o.timings.assembly;
-    stats.timings.solve += o.timings.solve;
-    stats.timings.covariance += o.timings.covariance;
-    if (o.calibration) stats.calibration = o.calibration;  // one window when calibrating
-    retained.push_back(std::move(solved));
+    detail::solve_window(gyro, range, data, std::move(guess), *use, bias_sigma, w, windows.size(), solved.r);
+    solved.t = std::move(data.t);
+    return solved;
   }
 };
 
@@ -666,6 +777,24 @@ void WindowedBatch::solve_next(std::span<const GyroSample> samples, std::span<co
   impl_->solve(samples, given, given_attitudes);
 }
 
+void WindowedBatch::solve_next(std::span<const WindowData> data) {
+  Impl& m = *impl_;
+  if (m.next + data.size() > m.windows.size()) fail("solve_next: more windows given than remain");
+  std::vector<Impl::Input> inputs;
+  // The pointers of every window's exposures, kept alive for the group's solve.
+  std::vector<std::vector<const StarExposure*>> given(data.size());
+  std::vector<std::vector<const TrackerAttitude*>> given_attitudes(data.size());
+  for (std::size_t i = 0; i < data.size(); ++i) {
+    validate_exposures(m.trackers, data[i].exposures);
+    validate_attitudes(m.trackers, data[i].attitudes);
+    for (const StarExposure& e : data[i].exposures) given[i].push_back(&e);
+    for (const TrackerAttitude& a : data[i].attitudes) given_attitudes[i].push_back(&a);
+    inputs.push_back(m.select(m.next + i, data[i].samples, given[i], given_attitudes[i]));
+  }
+  m.solve_group(inputs);
+  m.next += data.size();
+}
+
 BatchChunk WindowedBatch::take_final() { return std::exchange(impl_->pending, BatchChunk{}); }
 
 BatchResult WindowedBatch::summary() const {
@@ -677,6 +806,7 @@ BatchResult WindowedBatch::summary() const {
   r.passes = m.stats.passes;
   r.repreintegrations = m.stats.repreintegrations;
   r.final_cost = m.stats.final_cost;
+  r.final_step = m.stats.final_step;
   r.stars_used = m.stats.stars_used;
   r.star_rms = m.used_total > 0 ? std::sqrt(m.rms_sum / static_cast<double>(m.used_total)) : 0.0;
   r.attitudes_used = m.stats.attitudes_used;
@@ -733,6 +863,10 @@ BatchResult solve_batch(const GyroModel& gyro, std::span<const StarTracker> trac
     result.edits.insert(result.edits.end(), std::make_move_iterator(c.edits.begin()),
                         std::make_move_iterator(c.edits.end()));
   };
+  // Windows in groups of num_threads, each group solved at once (WindowedBatch::solve_next).
+  WindowedBatch::Impl& impl = *solver.impl_;
+  std::vector<WindowedBatch::Impl::Input> group;
+  const std::size_t per_group = static_cast<std::size_t>(options.num_threads);
   for (const BatchWindow& win : solver.windows()) {
     const auto lo = std::lower_bound(sorted.begin(), sorted.end(), win.start,
                                      [](const auto* e, double t) { return e->t < t; });
@@ -757,8 +891,13 @@ BatchResult solve_batch(const GyroModel& gyro, std::span<const StarTracker> trac
     }
     const std::span<const GyroSample> range =
         part.empty() && apart.empty() ? std::span<const GyroSample>() : sample_range(samples, t0, t1);
-    solver.impl_->solve(range, part, apart);
-    take();
+    group.push_back(impl.select(impl.next + group.size(), range, part, apart));
+    if (group.size() == per_group || impl.next + group.size() == impl.windows.size()) {
+      impl.solve_group(group);
+      impl.next += group.size();
+      group.clear();
+      take();
+    }
   }
   std::vector<BatchEpoch> epochs = std::move(result.epochs);
   std::vector<Matrix6d> cross = std::move(result.cross);

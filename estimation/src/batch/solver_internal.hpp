@@ -55,6 +55,11 @@ struct PreparedData {
 struct InitialGuess {
   std::vector<Quaternion> q;
   std::vector<Eigen::Vector3d> b;  // size = PreparedData::segment_begin.size()
+  /// The initializer's covariance of [δθ_k; δb_k] at every epoch where it has one (the smoother's
+  /// smoothed P, the MEKF's filtered P), the reference of the convergence rule; empty for QUEST.
+  /// has_P[k] says whether P[k] is set (an epoch propagated from a neighbour has none).
+  std::vector<Matrix6d> P;
+  std::vector<char> has_P;
 };
 
 /// Initialization of one window (solver.cpp). `exposures` are the window's exposures in time

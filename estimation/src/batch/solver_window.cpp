@@ -9,6 +9,8 @@
 #include "batch/residuals.hpp"
 #include "batch/segment_covariance.hpp"
 
+#include <Eigen/Cholesky>
+
 #include <ceres/iteration_callback.h>
 #include <ceres/loss_function.h>
 #include <ceres/ordered_groups.h>
@@ -111,6 +113,17 @@ class WindowSolver {
       walks_.push_back(std::make_unique<BiasRandomWalkCost>(gyro.rrw, data.t[begin[j + 1]] - data.t[begin[j]]));
     }
     prior_ = std::make_unique<BiasPriorCost>(Eigen::Vector3d::Zero(), bias_sigma);
+    // The convergence rule's reference: the initializer's covariance, inverted once (an epoch whose
+    // covariance is not positive definite falls back to the Λ_jj metric).
+    ref_info_.assign(N, Matrix6d::Zero());
+    has_ref_.assign(N, 0);
+    for (std::size_t k = 0; k < N && k < guess.has_P.size(); ++k) {
+      if (!guess.has_P[k]) continue;
+      const Eigen::LDLT<Matrix6d> ldlt(0.5 * (guess.P[k] + guess.P[k].transpose()));
+      if (ldlt.info() != Eigen::Success || !(ldlt.vectorD().array() > 0.0).all()) continue;
+      ref_info_[k] = ldlt.solve(Matrix6d::Identity());
+      has_ref_[k] = 1;
+    }
   }
 
   Eigen::Vector3d& bias_of_interval(std::size_t k) { return b_[data_.segment[k]]; }
@@ -293,6 +306,144 @@ class WindowSolver {
     return changed;
   }
 
+  // The parameter blocks of the convergence rule: every attitude, every bias block, and the
+  // calibration blocks of the problem. block_info_ holds each one's diagonal block Λ_jj of the
+  // Gauss–Newton information (tangent space for the attitudes), in this order.
+  std::size_t calibration_block_count() const { return cal_gyro_ ? 1 + 2 * delta_S_.size() : 2 * delta_S_.size(); }
+  double* calibration_block(std::size_t i, int& size) {
+    if (cal_gyro_) {
+      if (i == 0) {
+        size = 9;
+        return k_.data();
+      }
+      --i;
+    }
+    size = i % 2 == 0 ? 3 : 1;
+    return i % 2 == 0 ? delta_S_[i / 2].data() : &delta_L_[i / 2];
+  }
+  // Index of a parameter block in block_info_ (attitudes, biases, calibration), or -1.
+  std::ptrdiff_t block_index(const double* p) const {
+    const std::size_t N = q_.size(), M = b_.size();
+    if (N > 0 && p >= q_.front().data() && p <= q_.back().data()) return (p - q_.front().data()) / 4;
+    if (M > 0 && p >= b_.front().data() && p <= b_.back().data()) return static_cast<std::ptrdiff_t>(N) + (p - b_.front().data()) / 3;
+    if (cal_gyro_ && p == k_.data()) return static_cast<std::ptrdiff_t>(N + M);
+    const std::size_t base = N + M + (cal_gyro_ ? 1 : 0);
+    for (std::size_t t = 0; t < delta_S_.size(); ++t) {
+      if (p == delta_S_[t].data()) return static_cast<std::ptrdiff_t>(base + 2 * t);
+      if (p == &delta_L_[t]) return static_cast<std::ptrdiff_t>(base + 2 * t + 1);
+    }
+    return -1;
+  }
+  // Adds w Jᵀ J of one residual to the diagonal blocks of its parameter blocks.
+  void accumulate_block_information(const ceres::CostFunction& cost, const std::vector<double*>& blocks, bool robust) {
+    const int rows = cost.num_residuals();
+    const std::vector<int32_t>& sizes = cost.parameter_block_sizes();
+    scratch_r_.resize(static_cast<std::size_t>(rows));
+    std::size_t total = 0;
+    for (const int32_t n : sizes) total += static_cast<std::size_t>(rows * n);
+    scratch_j_.resize(total);
+    std::vector<double*>& jac = scratch_ptr_;
+    jac.resize(sizes.size());
+    std::size_t at = 0;
+    for (std::size_t i = 0; i < sizes.size(); ++i) {
+      jac[i] = scratch_j_.data() + at;
+      at += static_cast<std::size_t>(rows * sizes[i]);
+    }
+    if (!cost.Evaluate(blocks.data(), scratch_r_.data(), jac.data())) return;
+    double w = 1.0;
+    if (robust) {
+      double s = 0.0;
+      for (const double r : scratch_r_) s += r * r;
+      w = loss_weight(s);
+    }
+    using Dyn = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+    for (std::size_t i = 0; i < sizes.size(); ++i) {
+      const std::ptrdiff_t j = block_index(blocks[i]);
+      if (j < 0) continue;
+      const Eigen::Map<const Dyn> J(jac[i], rows, sizes[i]);
+      if (static_cast<std::size_t>(j) < q_.size()) {
+        const Eigen::Vector4d& x = q_[static_cast<std::size_t>(j)];
+        const Eigen::MatrixXd Jt = J * J_boxplus_ambient(Quaternion::from_xyzw(x[0], x[1], x[2], x[3]).normalized());
+        block_info_[static_cast<std::size_t>(j)] += w * Jt.transpose() * Jt;
+      } else {
+        block_info_[static_cast<std::size_t>(j)] += w * J.transpose() * J;
+      }
+    }
+  }
+  // Λ_jj of every block at the current point, over the residuals of the current problem.
+  void compute_block_information() {
+    const std::size_t N = q_.size(), M = b_.size();
+    block_info_.assign(N + M + calibration_block_count(), Eigen::MatrixXd());
+    for (std::size_t j = 0; j < N + M; ++j) block_info_[j] = Eigen::Matrix3d::Zero();
+    for (std::size_t i = 0; i < calibration_block_count(); ++i) {
+      int size = 0;
+      calibration_block(i, size);
+      block_info_[N + M + i] = Eigen::MatrixXd::Zero(size, size);
+    }
+    for (std::size_t k = 0; k < gyro_costs_.size(); ++k) accumulate_block_information(*gyro_costs_[k], interval_blocks(k), false);
+    for (std::size_t k = 0; k < walks_.size(); ++k) accumulate_block_information(*walks_[k], {b_[k].data(), b_[k + 1].data()}, false);
+    accumulate_block_information(*prior_, {b_[0].data()}, false);
+    for (const CalibrationPrior& p : calibration_priors_) accumulate_block_information(*p.cost, {p.block}, false);
+    for (std::size_t i = 0; i < stars_.size(); ++i) {
+      if (active_[i]) accumulate_block_information(*stars_[i], star_blocks(i), true);
+    }
+    for (std::size_t i = 0; i < attitudes_.size(); ++i) {
+      if (active_[stars_.size() + i]) accumulate_block_information(*attitudes_[i], attitude_blocks(i), true);
+    }
+  }
+  // The state the step of the convergence rule is measured from.
+  void snapshot() {
+    q_prev_ = q_;
+    b_prev_ = b_;
+    c_prev_.clear();
+    for (std::size_t i = 0; i < calibration_block_count(); ++i) {
+      int size = 0;
+      const double* x = calibration_block(i, size);
+      c_prev_.insert(c_prev_.end(), x, x + size);
+    }
+  }
+  // Whether the rule needs Λ_jj: for an epoch without a reference covariance, and for the
+  // calibration blocks.
+  bool needs_block_information() const {
+    return calibration_block_count() > 0 || std::find(has_ref_.begin(), has_ref_.end(), 0) != has_ref_.end();
+  }
+  // The step from the snapshot to the current state in the rule's metric: per epoch k, the 6-vector
+  // δ_k = [δθ_k; δb_s(k)] measured by the reference information P_ref,k⁻¹ (the initializer's
+  // covariance), or, without one, the attitude and bias parts each by their Λ_jj; each
+  // calibration block by its Λ_jj. Returns the largest √(δᵀ W δ); keeps δ_k in last_delta_.
+  double block_step() {
+    const std::size_t N = q_.size(), M = b_.size();
+    double worst = 0.0;
+    last_delta_.resize(N);
+    for (std::size_t k = 0; k < N; ++k) {
+      const Quaternion a = Quaternion::from_xyzw(q_prev_[k][0], q_prev_[k][1], q_prev_[k][2], q_prev_[k][3]);
+      const Quaternion c = Quaternion::from_xyzw(q_[k][0], q_[k][1], q_[k][2], q_[k][3]);
+      const std::size_t j = data_.segment[k];
+      Vector6d d;
+      d << boxminus(c, a), b_[j] - b_prev_[j];
+      last_delta_[k] = d;
+      if (has_ref_[k]) {
+        worst = std::max(worst, d.dot(ref_info_[k] * d));
+      } else {
+        const Eigen::Vector3d dt = d.head<3>(), db = d.tail<3>();
+        worst = std::max(worst, dt.dot(block_info_[k].topLeftCorner<3, 3>() * dt));
+        worst = std::max(worst, db.dot(block_info_[N + j].topLeftCorner<3, 3>() * db));
+      }
+    }
+    (void)M;
+    std::size_t at = 0;
+    for (std::size_t i = 0; i < calibration_block_count(); ++i) {
+      int size = 0;
+      const double* x = calibration_block(i, size);
+      const Eigen::VectorXd d = Eigen::Map<const Eigen::VectorXd>(x, size) - Eigen::Map<const Eigen::VectorXd>(c_prev_.data() + at, size);
+      last_c_delta_.resize(c_prev_.size());
+      std::copy(d.data(), d.data() + size, last_c_delta_.begin() + static_cast<std::ptrdiff_t>(at));
+      at += static_cast<std::size_t>(size);
+      worst = std::max(worst, d.dot(block_info_[N + M + i] * d));
+    }
+    return std::sqrt(worst);
+  }
+
   // One Levenberg–Marquardt solve over the current problem.
   ceres::Solver::Summary solve(int pass, std::size_t window, std::size_t windows, BatchResult& result) {
     const auto t0 = Clock::now();
@@ -372,6 +523,20 @@ class WindowSolver {
     so.initial_trust_region_radius = cal_gyro_ || cal_star_ ? 1e16 : 1e8;
     so.logging_type = ceres::SILENT;
     so.minimizer_progress_to_stdout = false;
+    // The convergence rule (BatchOptions::step_tolerance; docs/batch.md, "Convergence").
+    std::optional<StepCallback> step_rule;
+    last_step_ = -1.0;
+    last_delta_.clear();
+    last_c_delta_.clear();
+    if (options_.step_tolerance > 0.0) {
+      const auto tb = Clock::now();
+      if (needs_block_information()) compute_block_information();
+      snapshot();
+      result.timings.assembly += seconds_since(tb);
+      step_rule.emplace(*this);
+      so.update_state_every_iteration = true;
+      so.callbacks.push_back(&*step_rule);
+    }
     std::optional<ProgressCallback> callback;
     if (options_.progress) {
       BatchProgress base;
@@ -443,6 +608,73 @@ class WindowSolver {
     Eigen::Index size;
   };
   std::vector<CalibrationPrior> calibration_priors_;
+  // The convergence rule's state: Λ_jj per block, the state before the last step, scratch space.
+  std::vector<Eigen::MatrixXd> block_info_;
+  std::vector<Eigen::Vector4d> q_prev_;
+  std::vector<Eigen::Vector3d> b_prev_;
+  std::vector<double> c_prev_;
+  std::vector<double> scratch_r_, scratch_j_;
+  std::vector<double*> scratch_ptr_;
+  double last_step_ = -1.0;
+  std::vector<Vector6d> last_delta_;  // per epoch, the last successful step [δθ_k; δb_s(k)]
+  std::vector<double> last_c_delta_;  // the calibration blocks' last step, in calibration_block order
+  std::vector<Matrix6d> ref_info_;    // P_ref,k⁻¹ where has_ref_[k]
+  std::vector<char> has_ref_;
+
+ public:
+  // The last successful step measured by the posterior (docs/batch.md, "Convergence"):
+  // max over the epochs of √(δ_kᵀ P_k⁻¹ δ_k), P_k the epoch's posterior covariance of [δθ; δb], and
+  // for the calibration √(δcᵀ Σ_cc⁻¹ δc). −1 when no step was taken.
+  double posterior_step(const std::vector<BatchEpoch>& epochs, const std::optional<CalibrationEstimate>& calibration) const {
+    if (last_delta_.size() != epochs.size() || epochs.empty()) return -1.0;
+    double worst = 0.0;
+    for (std::size_t k = 0; k < epochs.size(); ++k) {
+      const Eigen::LDLT<Matrix6d> ldlt(epochs[k].P);
+      if (ldlt.info() != Eigen::Success) return HUGE_VAL;
+      worst = std::max(worst, last_delta_[k].dot(ldlt.solve(last_delta_[k])));
+    }
+    if (calibration && !last_c_delta_.empty()) {
+      const CalibrationLayout& layout = calibration->layout;
+      Eigen::VectorXd dc = Eigen::VectorXd::Zero(layout.size());
+      std::size_t at = 0;
+      std::size_t i = 0;
+      if (cal_gyro_) {
+        if (const auto o = layout.gyro()) dc.segment<9>(*o) = Eigen::Map<const Eigen::Matrix<double, 9, 1>>(last_c_delta_.data());
+        at += 9;
+        ++i;
+      }
+      for (std::size_t t = 0; t < delta_S_.size(); ++t) {
+        if (const auto o = layout.alignment(t)) dc.segment<3>(*o) = Eigen::Map<const Eigen::Vector3d>(last_c_delta_.data() + at);
+        at += 3;
+        if (const auto o = layout.latency(t)) dc[*o] = last_c_delta_[at];
+        at += 1;
+        i += 2;
+      }
+      const Eigen::LDLT<Eigen::MatrixXd> ldlt(calibration->covariance);
+      if (ldlt.info() != Eigen::Success) return HUGE_VAL;
+      worst = std::max(worst, dc.dot(ldlt.solve(dc)));
+    }
+    return std::sqrt(std::max(worst, 0.0));
+  }
+  // The step of the last successful iteration of the last solve (−1 before any).
+  double last_step() const { return last_step_; }
+
+ private:
+  // Ends a solve at the first successful step below BatchOptions::step_tolerance (the state is
+  // written back at every iteration: Solver::Options::update_state_every_iteration).
+  class StepCallback final : public ceres::IterationCallback {
+   public:
+    explicit StepCallback(WindowSolver& s) : s_(s) {}
+    ceres::CallbackReturnType operator()(const ceres::IterationSummary& summary) override {
+      if (summary.iteration == 0 || !summary.step_is_successful) return ceres::SOLVER_CONTINUE;
+      s_.last_step_ = s_.block_step();
+      s_.snapshot();
+      return s_.last_step_ <= s_.options_.step_tolerance ? ceres::SOLVER_TERMINATE_SUCCESSFULLY : ceres::SOLVER_CONTINUE;
+    }
+
+   private:
+    WindowSolver& s_;
+  };
 };
 
 // Tangent-space Jacobian of a residual with respect to an attitude block: Ceres' own chain,
@@ -668,12 +900,16 @@ void solve_window(const GyroModel& gyro, std::span<const GyroSample> samples, co
   const int max_passes = std::max(1, options.max_edit_passes) + 3;
   int repre_passes = 0;
   double final_cost = 0.0;
+  int last_pass = 0;
+  bool stopped_by_rule = false;
   for (int pass = 1;; ++pass) {
     const ceres::Solver::Summary summary = solver.solve(pass, window, windows, result);
     ++result.passes;
     result.iterations += static_cast<int>(summary.iterations.size());
     final_cost = summary.final_cost;
-    if (summary.termination_type != ceres::CONVERGENCE) {
+    last_pass = pass;
+    stopped_by_rule = summary.termination_type == ceres::USER_SUCCESS;
+    if (summary.termination_type != ceres::CONVERGENCE && summary.termination_type != ceres::USER_SUCCESS) {
       result.converged = false;
       result.termination = summary.message;
     } else if (result.converged) {
@@ -693,7 +929,6 @@ void solve_window(const GyroModel& gyro, std::span<const GyroSample> samples, co
     if (!again) break;
     solver.refresh_star_rates();
   }
-  result.final_cost += final_cost;
 
   if (options.progress) {
     BatchProgress p;
@@ -702,13 +937,31 @@ void solve_window(const GyroModel& gyro, std::span<const GyroSample> samples, co
     p.windows = windows;
     options.progress(p);
   }
-  const auto tc = Clock::now();
-  try {
-    solver.covariance(result.epochs, result.cross, result.calibration);
-  } catch (const NotPositiveDefiniteError& e) {
-    throw BatchError(std::string("solve_batch: the data do not determine the state (") + e.what() + ")");
+  const auto covariance = [&] {
+    const auto tc = Clock::now();
+    try {
+      solver.covariance(result.epochs, result.cross, result.calibration);
+    } catch (const NotPositiveDefiniteError& e) {
+      throw BatchError(std::string("solve_batch: the data do not determine the state (") + e.what() + ")");
+    }
+    result.timings.covariance += seconds_since(tc);
+  };
+  covariance();
+  // The rule checked against the posterior itself: the reference covariance of the iterations is
+  // the initializer's (or Λ_jj), which can differ from the batch's own. If the last step is above
+  // the tolerance by the posterior's measure, one more solve from here (it starts at the solution,
+  // so it stops after one small step) and its covariance.
+  double posterior_step = solver.posterior_step(result.epochs, result.calibration);
+  if (options.step_tolerance > 0.0 && stopped_by_rule && posterior_step > options.step_tolerance) {
+    const ceres::Solver::Summary summary = solver.solve(++last_pass, window, windows, result);
+    ++result.passes;
+    result.iterations += static_cast<int>(summary.iterations.size());
+    final_cost = summary.final_cost;
+    covariance();
+    posterior_step = solver.posterior_step(result.epochs, result.calibration);
   }
-  result.timings.covariance += seconds_since(tc);
+  result.final_step = std::max(result.final_step, posterior_step);
+  result.final_cost += final_cost;
 
   const std::vector<double> rho = solver.normalized_residuals();
   double sum = 0.0;

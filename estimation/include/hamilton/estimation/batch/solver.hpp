@@ -81,7 +81,12 @@ enum class Loss {
 
 /// How the first guess of every attitude and bias block is obtained.
 enum class Initialization {
-  mekf,         ///< the MEKF forward pass (hamilton::Mekf with gating) at every epoch (default)
+  /// The MEKF forward pass followed by the RTS smoother's backward pass (hamilton::RtsSmoother) over
+  /// the window's data (default): the smoother solves nearly the batch's own problem (the same
+  /// models, with gating instead of the robust loss and the bias walk at the gyro rate), so the
+  /// batch from it needs one or two Gauss–Newton steps.
+  smoother,
+  mekf,         ///< the MEKF forward pass (hamilton::Mekf with gating) at every epoch
   quest_chain,  ///< QUEST on the stars of every epoch; epochs without a usable QUEST solution are
                 ///< propagated with the gyro from the nearest epoch that has one; bias = prior mean
 };
@@ -143,9 +148,9 @@ struct BatchOptions {
   /// Maximum number of re-solves of the editing loop (≥ 1). Default 10.
   int max_edit_passes = 10;
   /// Initialization method. Default mekf.
-  Initialization initialization = Initialization::mekf;
-  /// With Initialization::mekf: start the forward pass of the first window from this attitude at
-  /// its first exposure time (later windows start from QUEST). Empty (default): QUEST.
+  Initialization initialization = Initialization::smoother;
+  /// With Initialization::smoother or mekf: start the forward pass of the first window from this
+  /// attitude at its first exposure time (later windows start from QUEST). Empty (default): QUEST.
   std::optional<AttitudePrior> initial_attitude;
   /// Window length [s]; 0 (default) solves all data in one window. Must be 0 or > the overlap.
   double window_seconds = 0.0;
@@ -153,7 +158,24 @@ struct BatchOptions {
   double window_overlap_seconds = 600.0;
   /// Levenberg–Marquardt iterations per solve (≥ 1). Default 50.
   int max_iterations = 50;
-  /// Threads for Ceres' evaluation and linear algebra (≥ 1). Default 1.
+  /// The convergence rule (docs/batch.md, "Convergence"): a solve stops after the first
+  /// Levenberg–Marquardt step δ whose every block is below step_tolerance in the information metric
+  /// of that block, max_blocks √(δ_jᵀ Λ_jj δ_j) ≤ step_tolerance, where Λ_jj is the block's diagonal
+  /// block of the Gauss–Newton information JᵀJ at the start of the solve (an attitude block: δθ_k,
+  /// 3×3; a bias block: δb_j, 3×3). Since the posterior's marginal information of a block is at most
+  /// Λ_jj (Σ_jj ⪰ Λ_jj⁻¹), such a step moves every attitude and bias by less than step_tolerance of
+  /// its own posterior σ in every direction. Ceres' function tolerance (function_tolerance) and
+  /// max_iterations stop it too, whichever comes first. 0 disables the rule. Must be finite and ≥ 0.
+  /// NOTE: the attitude and bias steps are in fact measured by the initializer's covariance where it
+  /// has one (the smoothed or filtered P of the epoch) and by Λ_jj only where it has none; after the
+  /// covariance the last step is measured again by the posterior (BatchResult::final_step), and a
+  /// window whose step is above the tolerance by that measure is solved once more.
+  /// Default 1e-2 (the step after it is about a hundred times smaller again: docs/batch.md).
+  double step_tolerance = 1e-2;
+  /// Threads (≥ 1). Windows (window_seconds > 0) are solved up to this many at a time, each on one
+  /// thread, with results that do not depend on the thread count or the scheduling (each window's
+  /// solve is the same sequential computation); one window alone gives Ceres this many threads for
+  /// its residual evaluation. Default 1.
   int num_threads = 1;
   /// Linear solver. Default sparse_normal_cholesky.
   LinearSolver linear_solver = LinearSolver::sparse_normal_cholesky;
@@ -265,6 +287,12 @@ struct BatchResult {
   int iterations = 0;                   ///< Levenberg–Marquardt iterations, all passes and windows
   int passes = 0;                       ///< solves (editing and re-preintegration passes), all windows
   int repreintegrations = 0;            ///< passes caused by re-preintegration
+  /// The last step taken by the last solve of each window measured by the posterior, max over the
+  /// windows: max_k √(δ_kᵀ P_k⁻¹ δ_k), δ_k = [δθ_k; δb_k], P_k the epoch's posterior covariance
+  /// (docs/batch.md, "Convergence"). At most step_tolerance for a window whose last solve the rule
+  /// ended; a solve that Ceres' function tolerance ended first declined a further step it did not
+  /// measure, and its last step taken may be larger.
+  double final_step = 0.0;
   double final_cost = 0.0;              ///< Ceres cost ½ Σ ρ(|r|²) at the end (sum over windows)
   std::size_t stars_used = 0;           ///< star residuals in the final solution(s)
   double star_rms = 0.0;                ///< RMS of ρ over the stars used (≈ 1 for a consistent model)
@@ -275,7 +303,7 @@ struct BatchResult {
   /// covariance, computed from the same Gauss–Newton information as the epochs' (the calibration
   /// is eliminated from the chain as an arrow border: docs/batch.md). Empty otherwise.
   std::optional<CalibrationEstimate> calibration;
-  bool converged = true;                ///< every Ceres solve ended with CONVERGENCE
+  bool converged = true;                ///< every solve ended by a convergence test (the step rule or Ceres' tolerances)
   std::string termination;              ///< Ceres' message of the last solve that did not converge, else of the last solve
   BatchTimings timings;
 };
@@ -365,6 +393,19 @@ class WindowedBatch {
   /// `attitudes` (any order): as `exposures`, for tracker attitude solutions (solve_batch's rules).
   void solve_next(std::span<const GyroSample> samples, std::span<const StarExposure> exposures,
                   std::span<const TrackerAttitude> attitudes = {});
+
+  /// One window's data for the several-window solve_next (the spans as for the one-window form).
+  struct WindowData {
+    std::span<const GyroSample> samples;
+    std::span<const StarExposure> exposures;
+    std::span<const TrackerAttitude> attitudes;
+  };
+  /// Solves the next windows.size() windows, up to BatchOptions::num_threads of them at a time,
+  /// each on its own thread: the same results, bit for bit, as solve_next() on each in order (each
+  /// window's solve is the same sequential computation; it runs with one Ceres thread, and
+  /// progress callbacks are serialized). The data of all of them must stay alive until it returns.
+  /// Throws as solve_next() would for the first window that fails (no window is then accepted).
+  void solve_next(std::span<const WindowData> windows);
 
   /// The estimates made final by the windows solved so far and not taken yet (moved out).
   BatchChunk take_final();
