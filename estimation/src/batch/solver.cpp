@@ -292,7 +292,11 @@ InitialGuess initialize(const GyroModel& gyro, std::span<const StarTracker> trac
   InitialGuess out;
 
   if (options.initialization == Initialization::mekf || options.initialization == Initialization::smoother) {
-    const bool smooth = options.initialization == Initialization::smoother;
+    // Not when calibrating: from the smoother's (uncalibrated) start Ceres' function tolerance
+    // stops at another point of the weak calibration directions (0.27 σ of attitude apart on the
+    // full day with gyro,latency) than from the MEKF's; that run keeps the MEKF start until its
+    // convergence is tightened (docs/batch.md, "Initialization").
+    const bool smooth = options.initialization == Initialization::smoother && !options.calibration.any();
     MekfParameters p;
     p.gyro = gyro;
     p.gyro.bias_sigma = bias_sigma;

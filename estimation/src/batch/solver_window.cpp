@@ -528,7 +528,10 @@ class WindowSolver {
     last_step_ = -1.0;
     last_delta_.clear();
     last_c_delta_.clear();
-    if (options_.step_tolerance > 0.0) {
+    // Not when calibrating: c is strongly correlated with the attitudes (a latency with an
+    // along-track offset), so its steps along the weak directions stay large in σ for several
+    // iterations while the attitude steps are already small; Ceres' tolerances decide there.
+    if (options_.step_tolerance > 0.0 && !cal_gyro_ && !cal_star_) {
       const auto tb = Clock::now();
       if (needs_block_information()) compute_block_information();
       snapshot();
