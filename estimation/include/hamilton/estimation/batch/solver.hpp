@@ -84,7 +84,8 @@ enum class Initialization {
   /// The MEKF forward pass followed by the RTS smoother's backward pass (hamilton::RtsSmoother) over
   /// the window's data (default): the smoother solves nearly the batch's own problem (the same
   /// models, with gating instead of the robust loss and the bias walk at the gyro rate), so the
-  /// batch from it needs one or two Gauss–Newton steps.
+  /// batch from it needs one or two Gauss–Newton steps. When calibrating (BatchOptions::calibration)
+  /// the MEKF start is used instead, and the step rule is off (docs/batch.md, "Initialization").
   smoother,
   mekf,         ///< the MEKF forward pass (hamilton::Mekf with gating) at every epoch
   quest_chain,  ///< QUEST on the stars of every epoch; epochs without a usable QUEST solution are
