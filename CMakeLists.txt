@@ -68,9 +68,14 @@ endif()
 # BDCSVD in ceres::Covariance's DENSE_SVD path (BatchSolver.CovarianceEqualsCeresCovariance*),
 # most likely for this reason. Use it only with a Ceres
 # built with the same -march=native (docs/bench-notes/bench-scale.md).
+option(HAMILTON_NATIVE_CERES "With HAMILTON_NATIVE: the Ceres found was itself built with -march=native on this CPU" OFF)
+if(HAMILTON_NATIVE AND NOT HAMILTON_NATIVE_CERES)
+  message(FATAL_ERROR "HAMILTON_NATIVE=ON needs a Ceres (and every other Eigen-based library linked in) built with the "
+                      "same -march=native: with a prebuilt Ceres such as Debian's, AVX and SSE2 copies of the Eigen templates "
+                      "both use get mixed at link time and the program can corrupt memory. If yours is, add "
+                      "-DHAMILTON_NATIVE_CERES=ON; otherwise leave HAMILTON_NATIVE off.")
+endif()
 if(HAMILTON_NATIVE)
-  message(WARNING "HAMILTON_NATIVE=ON: only safe with a Ceres (and any other Eigen-based library linked in) built "
-                  "with the same -march=native; with a prebuilt Ceres the program can corrupt memory (see CMakeLists.txt)")
   include(CheckCXXCompilerFlag)
   check_cxx_compiler_flag(-march=native HAMILTON_HAS_MARCH_NATIVE)
   if(NOT HAMILTON_HAS_MARCH_NATIVE)
