@@ -4,7 +4,7 @@
 
 #include <hamilton/io/aem.hpp>
 #include <hamilton/io/atomic_file.hpp>
-#include <hamilton/io/prefetch.hpp>
+#include <hamilton/io/prefetch_impl.hpp>
 #include <hamilton/core/input_error.hpp>
 #include <hamilton/estimation/smoother.hpp>
 #include <hamilton/internal/shortest_double.hpp>
@@ -24,6 +24,7 @@
 #include <initializer_list>
 #include <string>
 #include <string_view>
+#include <thread>
 #include <utility>
 #include <stdexcept>
 #include <system_error>
@@ -231,6 +232,67 @@ void report_faults(EstimateResult& result, std::vector<FaultEvent> faults, std::
 
 namespace {
 
+// The fault monitor fed from the gyro and star readers, as one stream of screened items: the same
+// calls in the same order as a loop that feeds it sample by sample, behind a Reader interface so
+// that io::Prefetched can run it (reading and screening) on a thread of its own while the filter
+// consumes its output on the caller's. The items, their order and the monitor's events are those
+// of the single-threaded loop; what the monitor holds is read only after next() returned false.
+class ScreenedStream {
+ public:
+  ScreenedStream(FaultMonitorParameters parameters, FilterInputs::GyroSource gyro,
+                 FilterInputs::ExposureSource exposures)
+      : monitor_(std::move(parameters)), next_gyro_(std::move(gyro)), next_exposure_(std::move(exposures)) {
+    have_exposure_ = next_exposure_(exposure_);
+    any_exposure_ = have_exposure_;
+  }
+  bool next(ScreenedItem& out) {
+    while (index_ == buffer_.size()) {
+      if (done_) return false;
+      refill();
+    }
+    using std::swap;
+    swap(out, buffer_[index_++]);
+    return true;
+  }
+  std::size_t line() const { return 0; }
+  // Valid once next() returned false.
+  const FaultMonitor& monitor() const { return monitor_; }
+  std::size_t gyro_samples() const { return samples_; }
+  bool any_exposure() const { return any_exposure_; }
+
+ private:
+  void refill() {
+    if (next_gyro_(sample_)) {
+      ++samples_;
+      add_exposures_until(sample_.t);
+      monitor_.add_gyro(sample_);
+    } else {
+      add_exposures_until(std::numeric_limits<double>::infinity());
+      monitor_.finish();
+      done_ = true;
+    }
+    monitor_.take_output(buffer_);
+    index_ = 0;
+  }
+  void add_exposures_until(double t) {
+    while (have_exposure_ && exposure_.t <= t) {
+      monitor_.add_exposure(exposure_);
+      have_exposure_ = next_exposure_(exposure_);
+    }
+  }
+  FaultMonitor monitor_;
+  FilterInputs::GyroSource next_gyro_;
+  FilterInputs::ExposureSource next_exposure_;
+  GyroSample sample_;
+  StarExposure exposure_;
+  bool have_exposure_ = false;
+  bool any_exposure_ = false;
+  bool done_ = false;
+  std::size_t samples_ = 0;
+  std::vector<ScreenedItem> buffer_;
+  std::size_t index_ = 0;
+};
+
 // The one MEKF loop of the program: every gyro sample and every star exposure passes here, in
 // time order (an exposure goes in before the gyro sample whose interval contains it, where it
 // waits in the filter), first through the fault monitor when fault detection is on (which hands
@@ -244,20 +306,37 @@ void run_mekf(const io::DatasetInfo& info, const MekfParameters& params, const E
               std::vector<FaultEvent>& faults, std::optional<CalibrationEstimate>& calibration,
               bool& screening_changed) {
   Mekf filter(params);
-  std::optional<FaultMonitor> monitor;
-  if (options.fault_detection) monitor.emplace(monitor_parameters(info, options));
-  const FilterInputs::GyroSource next_gyro = in.open_gyro();
-  const FilterInputs::ExposureSource next_exposure = in.open_exposures();
-  const FilterInputs::AttitudeSource next_attitude = open_attitudes(in);
+  // Opened, and their first items read, in the order gyro, stars, attitudes (as the errors in
+  // their headers are reported).
+  std::unique_ptr<ScreenedStream> screened;
+  FilterInputs::GyroSource next_gyro;
+  FilterInputs::ExposureSource next_exposure;
   StarExposure exposure;
-  bool have_exposure = next_exposure(exposure);
+  bool have_exposure = false;
+  if (options.fault_detection) {
+    FaultMonitorParameters monitor = monitor_parameters(info, options);
+    FilterInputs::GyroSource gyro = in.open_gyro();
+    screened = std::make_unique<ScreenedStream>(std::move(monitor), std::move(gyro), in.open_exposures());
+  } else {
+    next_gyro = in.open_gyro();
+    next_exposure = in.open_exposures();
+    have_exposure = next_exposure(exposure);
+  }
+  const FilterInputs::AttitudeSource next_attitude = open_attitudes(in);
   TrackerAttitude attitude;
   bool have_attitude = next_attitude(attitude);
-  const bool any_measurement = have_exposure || have_attitude;
-  GyroSample sample;
   DrainedEpochs drained;
   std::size_t k = 0;
   const std::size_t report_every = 4096;
+  const auto report = [&](double t) {
+    if (++k % report_every == 0 && progress) {
+      if (in.gyro_count > 0) {
+        progress("filtering", static_cast<double>(k) / static_cast<double>(in.gyro_count));
+      } else {
+        progress(fmt::format("filtering: t = {:.0f} s", t), -1.0);
+      }
+    }
+  };
   const auto use_gyro = [&](const GyroSample& g) {
     filter.add_gyro(g);
     drained.prev_gyro_t = drained.gyro_t;
@@ -265,29 +344,6 @@ void run_mekf(const io::DatasetInfo& info, const MekfParameters& params, const E
     drained.epochs = filter.take_epochs();
     take_outside(filter, drained.outside);
     if (!drained.epochs.empty() || !drained.outside.empty()) on_epochs(drained);
-  };
-  screening_changed = false;
-  std::vector<ScreenedItem> screened;  // reused: no allocation per gyro sample
-  const auto drain_monitor = [&] {
-    monitor->take_output(screened);
-    for (ScreenedItem& item : screened) {
-      if (item.kind == ScreenedItem::Kind::gyro) {
-        screening_changed = screening_changed || item.repaired;
-        use_gyro(item.gyro);
-      } else if (item.excluded) {
-        screening_changed = true;
-        on_excluded(item);
-      } else {
-        filter.add_exposure(item.exposure);
-      }
-    }
-  };
-  const auto add_exposure = [&](const StarExposure& e) {
-    if (monitor) {
-      monitor->add_exposure(e);
-    } else {
-      filter.add_exposure(e);
-    }
   };
   // Tracker attitudes go to the filter directly: the fault monitor screens star exposures, and the
   // filter's queue keeps every measurement in time order whatever the monitor's lag.
@@ -297,36 +353,52 @@ void run_mekf(const io::DatasetInfo& info, const MekfParameters& params, const E
       have_attitude = next_attitude(attitude);
     }
   };
-  while (next_gyro(sample)) {
-    while (have_exposure && exposure.t <= sample.t) {
-      add_exposure(exposure);
-      have_exposure = next_exposure(exposure);
-    }
-    add_attitudes_until(sample.t);
-    if (monitor) {
-      monitor->add_gyro(sample);
-      drain_monitor();
-    } else {
-      use_gyro(sample);
-    }
-    if (++k % report_every == 0 && progress) {
-      if (in.gyro_count > 0) {
-        progress("filtering", static_cast<double>(k) / static_cast<double>(in.gyro_count));
+  screening_changed = false;
+  bool any_measurement = have_attitude || have_exposure;
+  if (screened) {
+    // Reading and screening on a second thread when there is a second core (the monitor runs a
+    // filter of its own, as costly as this one); the items are the same either way.
+    ScreenedStream& stream = *screened;
+    std::optional<io::Prefetched<ScreenedStream, ScreenedItem>> ahead;
+    if (std::thread::hardware_concurrency() >= 2) ahead.emplace(std::move(screened), io::PrefetchOptions{256, 8});
+    ScreenedItem item;
+    while (ahead ? ahead->next(item) : stream.next(item)) {
+      if (item.kind == ScreenedItem::Kind::gyro) {
+        add_attitudes_until(item.gyro.t);
+        screening_changed = screening_changed || item.repaired;
+        use_gyro(item.gyro);
+        report(item.gyro.t);
       } else {
-        progress(fmt::format("filtering: t = {:.0f} s", sample.t), -1.0);
+        add_attitudes_until(item.exposure.t);
+        if (item.excluded) {
+          screening_changed = true;
+          on_excluded(item);
+        } else {
+          filter.add_exposure(item.exposure);
+        }
       }
     }
-  }
-  while (have_exposure) {
-    add_exposure(exposure);
-    have_exposure = next_exposure(exposure);
-  }
-  add_attitudes_until(std::numeric_limits<double>::infinity());
-  if (monitor) {
-    monitor->finish();
-    drain_monitor();
-    faults = monitor->events();
+    add_attitudes_until(std::numeric_limits<double>::infinity());
+    k = stream.gyro_samples();
+    any_measurement = any_measurement || stream.any_exposure();
+    faults = stream.monitor().events();
     screening_changed = screening_changed || !faults.empty();
+  } else {
+    GyroSample sample;
+    while (next_gyro(sample)) {
+      while (have_exposure && exposure.t <= sample.t) {
+        filter.add_exposure(exposure);
+        have_exposure = next_exposure(exposure);
+      }
+      add_attitudes_until(sample.t);
+      use_gyro(sample);
+      report(sample.t);
+    }
+    while (have_exposure) {
+      filter.add_exposure(exposure);
+      have_exposure = next_exposure(exposure);
+    }
+    add_attitudes_until(std::numeric_limits<double>::infinity());
   }
   filter.finish();
   drained.epochs = filter.take_epochs();
