@@ -202,7 +202,7 @@ struct AugWork {
   using MatN = Eigen::Matrix<double, NN, NN>;
   explicit AugWork(Eigen::Index N)
       : d(N), D(N, N), pred_P(N, N), Gx(N, 6), CxT(N, 6), Cx(6, N), CxD(6, N), P(N, N), rows(3, N), cols(N, 3),
-        ldlt(N), F(Eigen::MatrixXd::Zero(6, N - 6)), X(6, N - 6), Pcc(N - 6, N - 6) {}
+        llt(N), ldlt(N), F(Eigen::MatrixXd::Zero(6, N - 6)), X(6, N - 6), Pcc(N - 6, N - 6) {}
   Eigen::Matrix<double, NN, 1> d;
   MatN D, pred_P;
   Eigen::Matrix<double, NN, 6> Gx, CxT;
@@ -210,7 +210,8 @@ struct AugWork {
   MatN P;
   Eigen::Matrix<double, 3, NN> rows;
   Eigen::Matrix<double, NN, 3> cols;
-  Eigen::LDLT<MatN> ldlt;
+  Eigen::LLT<MatN> llt;
+  Eigen::LDLT<MatN> ldlt;  // only when the Cholesky fails (pred_P not numerically positive definite)
   Eigen::MatrixXd F, X, Pcc;  // Φ_xc (bias rows zero), the predicted P_xc, the filtered P_cc
   Matrix6d phi_T;
 };
@@ -239,10 +240,15 @@ void aug_rts_step(const AugNominal<NN>& filtered, const Quaternion& pred_q, cons
                   const Eigen::Ref<const Eigen::MatrixXd>& Psi_att, AugNominal<NN>& next, AugWork<NN>& w) {
   const Eigen::Index N = filtered.P.rows();
   const Eigen::Index n = N - 6;
+  // The calibration blocks with their size at compile time too: with a dynamic n × 6 block, the
+  // product with Ψ_θ below goes through Eigen's general GEMM, whose call and packing overhead was
+  // most of this step's cost.
+  constexpr int NC = NN == Eigen::Dynamic ? Eigen::Dynamic : NN - 6;
+  const auto Pcx = filtered.P.template block<NC, 6>(6, 0, n, 6);
   auto& d = w.d;
   d.template head<3>() = boxminus(next.q, pred_q);
   d.template segment<3>(3) = next.b - pred_b;
-  d.tail(n) = next.c - filtered.c;  // the predicted c is the filtered one
+  d.template segment<NC>(6, n) = next.c - filtered.c;  // the predicted c is the filtered one
   auto& D = w.D;  // P_next − P_pred, P_next carried to the prediction's tangent space
   D = next.P;
   transport_attitude<NN>(right_jacobian_inverse(Eigen::Vector3d(d.template head<3>())), D, w);
@@ -250,23 +256,48 @@ void aug_rts_step(const AugNominal<NN>& filtered, const Quaternion& pred_q, cons
   // The state columns of Φₐ P_k, and C_xᵀ = P_pred⁻¹ (Φₐ P_k)[:, x].
   auto& Gx = w.Gx;
   Gx.template topRows<6>().noalias() = Phi * filtered.P.template topLeftCorner<6, 6>();
-  Gx.template topRows<3>().noalias() += Psi_att * filtered.P.bottomLeftCorner(n, 6);
-  Gx.bottomRows(n) = filtered.P.bottomLeftCorner(n, 6);
-  w.ldlt.compute(pred_P);
-  w.CxT = w.ldlt.solve(Gx);
+  Gx.template topRows<3>().noalias() += Eigen::Map<const Eigen::Matrix<double, 3, NC>, 0, Eigen::OuterStride<>>(
+                                             Psi_att.data(), 3, n, Eigen::OuterStride<>(Psi_att.outerStride())) *
+                                         Pcx;
+  Gx.template block<NC, 6>(6, 0, n, 6) = Pcx;
+  // P_pred is a covariance: an unpivoted Cholesky, fixed size, instead of the pivoted LDLT (whose
+  // pivot search and transpositions cost more than the factorization itself at this size); the
+  // LDLT remains for a P_pred that is not numerically positive definite.
+  w.llt.compute(pred_P);
+  if (w.llt.info() == Eigen::Success) {
+    // L Lᵀ Y = G by substitution, the 6 right-hand sides at once (Eigen's multi-RHS triangular
+    // solve is a blocked general kernel: slow at this size).
+    auto& Y = w.CxT;
+    Y = Gx;
+    const auto& L = w.llt.matrixLLT();  // lower triangle = L
+    for (Eigen::Index i = 0; i < N; ++i) {
+      for (Eigen::Index j = 0; j < i; ++j) Y.row(i) -= L(i, j) * Y.row(j);
+      Y.row(i) /= L(i, i);
+    }
+    for (Eigen::Index i = N; i-- > 0;) {
+      for (Eigen::Index j = i + 1; j < N; ++j) Y.row(i) -= L(j, i) * Y.row(j);
+      Y.row(i) /= L(i, i);
+    }
+  } else {
+    w.ldlt.compute(pred_P);
+    w.CxT = w.ldlt.solve(Gx);
+  }
   const auto& Cx = w.Cx;  // 6 × N
   w.Cx = w.CxT.transpose();
   const Vector6d dx = Cx * d;
-  w.CxD.noalias() = Cx * D;  // 6 × N: the state rows of C ΔP
+  // Coefficient-based products: at these sizes Eigen's GEMM spends more in its call and packing
+  // than in the arithmetic.
+  w.CxD.noalias() = Cx.lazyProduct(D);  // 6 × N: the state rows of C ΔP
   auto& P = w.P;
   P = filtered.P;
-  P.template topLeftCorner<6, 6>().noalias() += w.CxD * Cx.transpose();
-  P.topRightCorner(6, n) += w.CxD.rightCols(n);
-  P.bottomLeftCorner(n, 6) += w.CxD.rightCols(n).transpose();
-  P.bottomRightCorner(n, n) += D.bottomRightCorner(n, n);
+  P.template topLeftCorner<6, 6>().noalias() += w.CxD.lazyProduct(Cx.transpose());
+  const auto CxD_c = w.CxD.template block<6, NC>(0, 6, 6, n);
+  P.template block<6, NC>(0, 6, 6, n) += CxD_c;
+  P.template block<NC, 6>(6, 0, n, 6) += CxD_c.transpose();
+  P.template block<NC, NC>(6, 6, n, n) += D.template block<NC, NC>(6, 6, n, n);
   next.q = boxplus(filtered.q, Eigen::Vector3d(dx.head<3>()));
   next.b = filtered.b + dx.tail<3>();
-  next.c = filtered.c + d.tail(n);
+  next.c = filtered.c + d.template segment<NC>(6, n);
   transport_attitude<NN>(right_jacobian(Eigen::Vector3d(dx.head<3>())), P, w);
   next.P = 0.5 * (P + P.transpose());
 }
