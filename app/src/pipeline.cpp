@@ -509,7 +509,7 @@ EstimateResult run_filter_or_smoother(const io::DatasetInfo& info, const FilterI
       rows.push(make_row(e.t, e.q_I_B, e.bias_B, e.P));
     }
   }, on_excluded, faults, filtered_calibration, screening_changed);
-  if (smoother && proceed && !proceed(screening_changed)) {
+  if (proceed && !proceed(screening_changed)) {
     if (completed) *completed = false;
     return EstimateResult{};
   }
@@ -751,32 +751,50 @@ EstimateResult run_calibrating(const io::DatasetInfo& info, const FilterInputs& 
                                const EstimateSink& sink, const ProgressFn& progress) {
   // When the screening finds nothing at the declared values, the calibration cannot change what it
   // screens out: one run, as without fault detection, and the screening is done once. The batch
-  // takes the screening pass as its own first pass; the MEKF, which writes rows as it goes, runs
-  // after it without the monitor (which would hand the record back unchanged: the same data, so the
-  // same result); the smoother screens in its own run and decides before its backward pass.
+  // takes the screening pass as its own first pass. The filters screen in their own run (the
+  // monitor reads and screens on a second thread beside the calibrating filter) and decide at its
+  // end: when the monitor changed nothing, that run is the result. Until then what the run gives
+  // the sink is held, since the run may be discarded: the smoother's residuals (it writes no row
+  // before its backward pass), and the MEKF's rows and residuals (with --calibrate its memory is
+  // therefore that of its output rows, not bounded as without).
   const FilterInputs corrected = with_known_calibration(in, info);
-  if (options.method == Method::smoother) {
-    // The smoother writes no row before its backward pass, so its own run screens: when the monitor
-    // changed nothing, that run is the result (residuals are held until then: the run may be discarded).
+  if (options.method == Method::smoother || options.method == Method::mekf) {
+    std::vector<io::EstimateRow> held_rows;
     std::vector<StarVerdict> held;
+    bool passing = false;
     EstimateSink holding = sink;
-    if (sink.residual) holding.residual = [&held](const StarVerdict& v) { held.push_back(v); };
+    holding.row = [&](const io::EstimateRow& r) {
+      if (passing) {
+        sink.row(r);
+      } else {
+        held_rows.push_back(r);
+      }
+    };
+    if (sink.residual) {
+      holding.residual = [&](const StarVerdict& v) {
+        if (passing) {
+          sink.residual(v);
+        } else {
+          held.push_back(v);
+        }
+      };
+    }
     bool completed = false;
     EstimateResult once = run_filter_or_smoother(
         info, corrected, options, holding, progress,
         [&](bool changed) {
           if (changed) return false;
+          for (const io::EstimateRow& r : held_rows) sink.row(r);
           for (const StarVerdict& v : held) sink.residual(v);
+          held_rows = {};
           held = {};
+          passing = true;
           return true;
         },
         &completed);
     if (completed) return once;
   } else if (const Screening screening = screen_record(info, corrected, options, progress); screening.changes_nothing) {
-    if (options.method == Method::batch) return run_batch(info, corrected, options, sink, progress, screening.scan);
-    EstimateOptions unscreened = options;
-    unscreened.fault_detection = false;
-    return run_method(info, corrected, unscreened, sink, progress);
+    return run_batch(info, corrected, options, sink, progress, screening.scan);
   }
   EstimateOptions first = options;
   first.fault_detection = false;
