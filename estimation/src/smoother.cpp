@@ -20,7 +20,7 @@
 
 namespace hamilton {
 
-namespace detail {
+namespace smoother_storage {
 
 void* allocate_smoother_block() {
   void* p = std::aligned_alloc(kSmootherBlockBytes, kSmootherBlockBytes);
@@ -34,7 +34,7 @@ void* allocate_smoother_block() {
 
 void release_smoother_block(void* p) noexcept { std::free(p); }
 
-}  // namespace detail
+}  // namespace smoother_storage
 
 namespace {
 
@@ -114,7 +114,7 @@ RtsSmoother::RtsSmoother(GyroModel gyro, CalibrationLayout layout, Eigen::Vector
     throw SmootherError("RtsSmoother: prior_sigma must have one element per calibration parameter");
   }
   cal_n_ = cal_layout_.size();
-  if (cal_n_ > 0) cal_blocks_ = detail::BlockArena<double>(cal_stride());
+  if (cal_n_ > 0) cal_blocks_ = smoother_storage::BlockArena<double>(cal_stride());
 }
 
 RtsSmoother::RtsSmoother(const Mekf& filter)

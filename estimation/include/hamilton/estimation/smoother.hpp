@@ -46,7 +46,7 @@
 // one (6 + n)-sized LDLT solve per epoch instead of a 6×6 one, on fixed-size matrices for the
 // common sizes n = 9, 10, 11, 14.
 // Storage: the records (and the calibration part) go into blocks of 2 MiB that never move
-// (detail::BlockArena): growing the store copies nothing, and on Linux the blocks are marked for
+// (smoother_storage::BlockArena): growing the store copies nothing, and on Linux the blocks are marked for
 // transparent huge pages, so a day of epochs is faulted in ~100 pages instead of ~60,000.
 // smooth_at() when calibrating: the rates are corrected with the smoothed k̂ (R_B_G A(k̂)⁻¹ ω̃_c − b̂)
 // and the recursion inside an interval is the 6-state one started from the filtered epoch: the
@@ -81,7 +81,9 @@
 
 namespace hamilton {
 
-namespace detail {
+// The smoother's record storage. It is in this installed header only because RtsSmoother holds it
+// by value; it is not an interface of its own (no stability promise), and users need not name it.
+namespace smoother_storage {
 
 /// Raw blocks of kSmootherBlockBytes bytes for BlockArena (smoother.cpp): aligned to their size
 /// and, on Linux, marked for transparent huge pages, so that a day of records faults in ~100
@@ -99,8 +101,8 @@ class BlockArena {
 
  public:
   explicit BlockArena(std::size_t stride = 1)
-      : stride_(stride), per_block_(std::max<std::size_t>(1, detail::kSmootherBlockBytes / (sizeof(T) * stride))) {
-    if (sizeof(T) * stride > detail::kSmootherBlockBytes) throw std::length_error("BlockArena: item too large");
+      : stride_(stride), per_block_(std::max<std::size_t>(1, smoother_storage::kSmootherBlockBytes / (sizeof(T) * stride))) {
+    if (sizeof(T) * stride > smoother_storage::kSmootherBlockBytes) throw std::length_error("BlockArena: item too large");
   }
   BlockArena(const BlockArena& o) : stride_(o.stride_), per_block_(o.per_block_) { copy_from(o); }
   BlockArena& operator=(const BlockArena& o) {
@@ -122,7 +124,7 @@ class BlockArena {
   const T& back() const { return *item(size_ - 1); }
   /// Storage for one more item: `stride` default-initialized elements.
   T* append() {
-    if (size_ % per_block_ == 0) blocks_.emplace_back(detail::allocate_smoother_block());
+    if (size_ % per_block_ == 0) blocks_.emplace_back(smoother_storage::allocate_smoother_block());
     T* p = block_ptr(size_ / per_block_) + (size_ % per_block_) * stride_;
     ++size_;
     return std::uninitialized_default_construct_n(p, stride_), p;
@@ -130,12 +132,12 @@ class BlockArena {
   void push_back(const T& v) { *append() = v; }
   /// Bytes reserved (whole blocks).
   std::size_t capacity_bytes() const {
-    return blocks_.size() * detail::kSmootherBlockBytes + blocks_.capacity() * sizeof(blocks_[0]);
+    return blocks_.size() * smoother_storage::kSmootherBlockBytes + blocks_.capacity() * sizeof(blocks_[0]);
   }
 
  private:
   struct Release {
-    void operator()(void* p) const noexcept { detail::release_smoother_block(p); }
+    void operator()(void* p) const noexcept { smoother_storage::release_smoother_block(p); }
   };
   T* block_ptr(std::size_t b) const { return std::launder(static_cast<T*>(blocks_[b].get())); }
   void copy_from(const BlockArena& o) {
@@ -145,7 +147,7 @@ class BlockArena {
   std::vector<std::unique_ptr<void, Release>> blocks_;
 };
 
-}  // namespace detail
+}  // namespace smoother_storage
 
 /// Thrown for epochs given out of time order, or non-measurement input where one is required.
 class SmootherError : public std::invalid_argument {
@@ -246,7 +248,7 @@ class RtsSmoother {
   std::vector<SmoothedEpoch> smooth_calibrated() const;
 
   GyroModel gyro_;
-  detail::BlockArena<EpochRecord> records_;
+  smoother_storage::BlockArena<EpochRecord> records_;
   // Calibration (cal_n_ > 0 only): per epoch, cal_stride() doubles, what the backward pass reads:
   // [ĉ (n) | P_xc (6n) | P_cc's lower triangle by columns (n(n+1)/2) | Φ_xc's attitude rows (3n)],
   // column-major matrices, in the same kind of blocks as the records. The predicted P_xc is not
@@ -254,7 +256,7 @@ class RtsSmoother {
   CalibrationLayout cal_layout_;
   Eigen::VectorXd cal_prior_sigma_;
   Eigen::Index cal_n_ = 0;
-  detail::BlockArena<double> cal_blocks_;
+  smoother_storage::BlockArena<double> cal_blocks_;
   std::size_t cal_stride() const { return static_cast<std::size_t>(10 * cal_n_ + cal_n_ * (cal_n_ + 1) / 2); }
   const double* cal_at(std::size_t k) const { return cal_blocks_.item(k); }
 };
